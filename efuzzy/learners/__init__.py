@@ -1,0 +1,5 @@
+"""Built-in learners."""
+
+from .ssfbem import SSFBeM
+
+__all__ = ["SSFBeM"]

@@ -1,0 +1,63 @@
+"""Performance measures of the paper, section 4.
+
+* :func:`rmse` -- eq. (rmsee). Despite its name it is the *mean Euclidean norm* of the
+  one-step error, ``1/k_f sum_k ||x(k+1) - x~(k+1)||_2`` (no square root of a mean of
+  squares); the column keeps the paper's name ``rmse``.
+* :func:`settling_steps`, :func:`energy`, :func:`input_peaks` -- closed-loop measures of
+  section 4.3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["rmse", "settling_steps", "energy", "input_peaks", "HENON_BANDS"]
+
+#: 2 % bands of the paper, from the uncontrolled Henon range (x1 and x2).
+HENON_BANDS = (0.0256, 0.0077)
+
+
+def rmse(actual: np.ndarray, estimate: np.ndarray) -> float:
+    """Eq. (rmsee): mean over k of ``||x(k+1) - x~(k+1)||_2``.
+
+    Parameters
+    ----------
+    actual, estimate : (k_f, n) arrays of true next states and a-priori estimates.
+    """
+    actual = np.asarray(actual, float)
+    estimate = np.asarray(estimate, float)
+    if actual.shape != estimate.shape or actual.ndim != 2 or actual.shape[0] == 0:
+        raise ValueError(
+            f"actual and estimate must be equal, non-empty (k_f, n) arrays; got "
+            f"{actual.shape} and {estimate.shape}"
+        )
+    return float(np.mean(np.linalg.norm(actual - estimate, axis=1)))
+
+
+def settling_steps(states: np.ndarray, bands) -> int | None:
+    """Steps until every state enters and stays in its band for the rest of the window.
+
+    ``states[0]`` is ``x(k_on)``; the result ``t`` is the smallest index such that
+    ``|x_j(k_on + s)| <= band_j`` for all ``s >= t`` and all j, or None when the last state
+    is outside the band (the state never settles in the window).
+    """
+    states = np.asarray(states, float)
+    inside = np.all(np.abs(states) <= np.asarray(bands, float), axis=1)
+    if inside.size == 0 or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return int(outside[-1] + 1) if outside.size else 0
+
+
+def energy(states: np.ndarray) -> float:
+    """State energy ``E_x = sum_j sum_k |x_j(k)|^2`` over the given steps (section 4.3)."""
+    return float(np.sum(np.asarray(states, float) ** 2))
+
+
+def input_peaks(u: np.ndarray, u_linear: np.ndarray) -> tuple[float, float]:
+    """Largest ``||u(k)||_2`` of the whole input and of its linear part ``K x``."""
+    u = np.atleast_2d(np.asarray(u, float))
+    ul = np.atleast_2d(np.asarray(u_linear, float))
+    peak = float(np.max(np.linalg.norm(u, axis=1))) if u.size else 0.0
+    peak_lin = float(np.max(np.linalg.norm(ul, axis=1))) if ul.size else 0.0
+    return peak, peak_lin

@@ -1,0 +1,43 @@
+"""The Plant interface: a discrete-time system ``x(k+1) = f(k, x(k), u(k))``.
+
+It follows python-control's discrete-time convention (``updfcn(t, x, u, params)`` returns the
+next state). Any ``control.NonlinearIOSystem`` with ``dt=True``, or a discrete
+``control.StateSpace``, is accepted wherever a plant is expected: see
+:func:`efuzzy.plants.adapters.as_plant`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .base import Component
+
+__all__ = ["Plant"]
+
+
+class Plant(Component, ABC):
+    """A discrete-time plant.
+
+    Subclasses set ``n_states`` and ``n_inputs`` and implement :meth:`step`. ``x0`` is the
+    default initial state and ``equilibrium`` the documented equilibrium the plant is usually
+    regulated to (the origin unless a subclass says otherwise).
+    """
+
+    n_states: int
+    n_inputs: int
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Default initial state."""
+        return np.zeros(self.n_states)
+
+    @property
+    def equilibrium(self) -> np.ndarray:
+        """An equilibrium of the unforced plant (the origin for controlled Henon, eq. hen2)."""
+        return np.zeros(self.n_states)
+
+    @abstractmethod
+    def step(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Next state ``x(k+1)`` from step index ``k``, state ``x(k)`` and input ``u(k)``."""

@@ -1,0 +1,79 @@
+"""python-control systems as efuzzy plants.
+
+A ``control.NonlinearIOSystem`` with ``dt=True`` (or any discrete sample time) and a discrete
+``control.StateSpace`` both expose python-control's update function
+``dynamics(t, x, u, params)``, which returns the next state; :class:`IOSystemPlant` calls it
+with ``t = k``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_vector
+from ..errors import ValidationError
+from ..plant import Plant
+
+__all__ = ["IOSystemPlant", "as_plant"]
+
+
+class IOSystemPlant(Plant):
+    """Wrap a discrete-time python-control system as a :class:`~efuzzy.plant.Plant`.
+
+    Parameters
+    ----------
+    system : ``control.NonlinearIOSystem`` or ``control.StateSpace`` with a discrete ``dt``.
+    x0 : initial state (python-control systems carry none; default zeros).
+    params : passed to the system's update function.
+    """
+
+    def __init__(self, system: Any, x0: Any = None, params: dict | None = None) -> None:
+        import control
+
+        if not isinstance(system, (control.NonlinearIOSystem, control.StateSpace)):
+            raise ValidationError(
+                "system must be a control.NonlinearIOSystem or control.StateSpace, "
+                f"got {type(system).__name__}"
+            )
+        if not system.isdtime():
+            raise ValidationError(
+                f"system must be discrete-time (dt=True or dt>0), got dt={system.dt!r}"
+            )
+        self.system = system
+        self.n_states = int(system.nstates)
+        self.n_inputs = int(system.ninputs)
+        self.params = params
+        self.x0 = None if x0 is None else tuple(as_vector("x0", x0, self.n_states).tolist())
+
+    @property
+    def x0(self) -> np.ndarray:  # type: ignore[override]
+        return np.zeros(self.n_states) if self._x0 is None else np.array(self._x0)
+
+    @x0.setter
+    def x0(self, value: Any) -> None:
+        self._x0 = value
+
+    def get_params(self) -> dict[str, Any]:
+        return {"system": self.system, "x0": self._x0, "params": self.params}
+
+    def step(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = self.system.dynamics(k, x, u, self.params) if self.params else (
+            self.system.dynamics(k, x, u)
+        )
+        return np.asarray(out, dtype=float).reshape(self.n_states)
+
+
+def as_plant(obj: Any, **params: Any) -> Plant:
+    """Coerce a registry name, class, plant instance or python-control system to a plant."""
+    import control
+
+    if isinstance(obj, (control.NonlinearIOSystem, control.StateSpace)):
+        return IOSystemPlant(obj, **params)
+    from ..registry import make
+
+    plant = make("plant", obj, **params)
+    if not isinstance(plant, Plant):
+        raise ValidationError(f"plant must be an efuzzy Plant, got {type(plant).__name__}")
+    return plant

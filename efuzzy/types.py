@@ -1,0 +1,163 @@
+"""Value types that cross the plug-in boundaries.
+
+* :class:`RuleBase` -- the read-only snapshot a learner hands to a designer: the granules, the
+  local affine models ``x(k+1) = a0 + A x(k) + B u(k)`` and the activations of a state. It is
+  the *only* thing a designer ever sees of the system.
+* :class:`Status`, :class:`Solution` -- what a solver returns, with canonical statuses.
+* :class:`Design` -- what a designer returns: certified gains, or no gains and a reason.
+
+Sign convention (one for the whole library): the control law is ``u = K x + u0``, the paper's
+eq. (controlest) form; python-control's ``dlqr`` returns ``K_lqr`` for ``u = -K_lqr x``, so the
+``lqr`` designer stores ``K = -K_lqr``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import granules
+
+__all__ = ["RuleBase", "Status", "Solution", "Design"]
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class RuleBase:
+    """Immutable snapshot of an evolving fuzzy state-space model.
+
+    Attributes
+    ----------
+    lower, upper : (c, n) granule supports ``l^i`` and ``L^i`` in granulation coordinates.
+    a0 : (c, n) affine terms of the local models.
+    A : (c, n, n) state matrices of the local models.
+    B : (c, n, m) input matrices of the local models.
+    revision : (c,) int counters, incremented whenever a rule's local model is updated; a
+        designer redesigns a rule only when its revision changed.
+    rho : maximum granule width used for the expansion regions, eq. (exp).
+    offset, scale : (n,) map from state to granulation coordinates,
+        ``z = (x - offset) / scale`` (identity for raw coordinates).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    a0: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    revision: np.ndarray
+    rho: float
+    offset: np.ndarray
+    scale: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("lower", "upper", "a0", "A", "B", "offset", "scale"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        rev = np.array(self.revision, dtype=np.int64, copy=True)
+        rev.setflags(write=False)
+        object.__setattr__(self, "revision", rev)
+
+    @property
+    def n_rules(self) -> int:
+        """Number of rules ``c``."""
+        return self.lower.shape[0]
+
+    @property
+    def n_states(self) -> int:
+        return self.offset.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[2]
+
+    @property
+    def core(self) -> np.ndarray:
+        """(c, n) cores ``lambda^i = Lambda^i`` (midpoint of the support)."""
+        return 0.5 * (self.lower + self.upper)
+
+    def granule_coordinates(self, x: np.ndarray) -> np.ndarray:
+        """Map a state to granulation coordinates."""
+        return (np.asarray(x, dtype=float) - self.offset) / self.scale
+
+    def activations(self, x: np.ndarray) -> np.ndarray:
+        """Normalised activations ``mu^ir`` of state ``x``, eq. (boundc); all zero if none."""
+        if self.n_rules == 0:
+            return np.zeros(0)
+        return granules.activations(self.granule_coordinates(x), self.lower, self.upper, self.rho)[1]
+
+    def active(self, x: np.ndarray) -> np.ndarray:
+        """Indices of the rules active at ``x`` (``mu^ir > 0``), in increasing order."""
+        return np.flatnonzero(self.activations(x) > 0.0)
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+        """Global one-step estimate, eq. (outest), or None if no rule is active at ``x``."""
+        mu = self.activations(x)
+        if not mu.any():
+            return None
+        local = self.a0 + self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float)
+        return mu @ local
+
+
+class Status(str, enum.Enum):
+    """Canonical solver statuses (cvxpy's model): every backend maps its native ones here."""
+
+    OPTIMAL = "optimal"
+    INACCURATE = "inaccurate"
+    INFEASIBLE = "infeasible"
+    ERROR = "error"
+
+    @property
+    def has_solution(self) -> bool:
+        """Whether a primal point worth certifying came back."""
+        return self in (Status.OPTIMAL, Status.INACCURATE)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Result of one solver call.
+
+    ``y`` is the decision vector (None unless ``status.has_solution``); ``native_status`` is
+    the backend's own word for it; ``solve_time`` is wall seconds inside the backend.
+    """
+
+    status: Status
+    y: np.ndarray | None
+    solver: str
+    native_status: str = ""
+    solve_time: float = 0.0
+    iterations: int = 0
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class Design:
+    """Outcome of one design for a set of rules.
+
+    ``K`` (len(rules), m, n) and ``u0`` (len(rules), m) are present only when ``certified``
+    is True: an infeasible, failed or uncertified design carries no gains, only its reason.
+    ``margin`` is the worst certificate margin (smallest eigenvalue of ``F(y) - margin I``
+    over all LMI blocks, or the Schur margin ``1 - spectral radius`` for non-LMI designs);
+    ``input_bound`` tells whether the input bound is guaranteed by the certificate.
+    """
+
+    rules: tuple[int, ...]
+    status: Status
+    certified: bool
+    K: np.ndarray | None = None
+    u0: np.ndarray | None = None
+    margin: float = float("nan")
+    solve_time: float = 0.0
+    solver: str = ""
+    input_bound: bool = False
+    message: str = ""
+    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.certified != (self.K is not None):
+            raise ValueError("a Design carries gains if and only if it is certified")
