@@ -1,0 +1,1 @@
+"""Built-in controller designers (registered through entry points)."""

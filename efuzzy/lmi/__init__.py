@@ -1,0 +1,1 @@
+"""Backend-neutral LMI problems (the Designer -> Solver contract) and their certificate."""

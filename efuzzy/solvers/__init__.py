@@ -1,0 +1,1 @@
+"""Built-in SDP solver backends (registered through entry points)."""

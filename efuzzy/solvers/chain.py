@@ -1,0 +1,10 @@
+"""Placeholder (being implemented)."""
+
+from ..solver import Solver
+
+
+class SolverChain(Solver):
+    """Placeholder."""
+
+    def solve(self, problem):
+        raise NotImplementedError
