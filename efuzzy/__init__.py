@@ -1,6 +1,6 @@
 """efuzzy: evolving fuzzy state-space learning and LMI-certified online control.
 
-The public surface: :func:`make` (configured plug-ins by registry name), the four interfaces
+The public surface: :func:`make` (configured plug-ins by registry name), :func:`simulate` (the closed loop), the four interfaces
 (:class:`Plant`, :class:`Learner`, :class:`Designer`, :class:`Solver`) and the value types that
 cross them.
 """
@@ -10,6 +10,7 @@ from .errors import ConfigError, EfuzzyError, PluginNotFoundError, ValidationErr
 from .learner import Learner
 from .plant import Plant
 from .registry import get, list_plugins, make
+from .simulation import SimulationResult, simulate
 from .solver import Solver
 from .types import Design, RuleBase, Solution, Status
 
@@ -17,6 +18,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ConfigError", "Design", "Designer", "EfuzzyError", "Learner", "Plant",
-    "PluginNotFoundError", "RuleBase", "Solution", "Solver", "Status", "ValidationError",
-    "get", "list_plugins", "make",
+    "PluginNotFoundError", "RuleBase", "SimulationResult", "Solution", "Solver", "Status",
+    "ValidationError", "get", "list_plugins", "make", "simulate",
 ]

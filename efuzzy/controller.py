@@ -1,0 +1,173 @@
+"""The evolving PDC controller: per-rule certified gains, redesigned online (section 3).
+
+Parallel distributed compensation, eq. (controlest)::
+
+    u(k) = sum_i mu^ir(x(k)) (K^i x(k) + u0^i)
+
+Gains live per rule. At every control step the rules active at ``x(k)`` are redesigned jointly
+whenever one of their local models changed since their last certified design (or has never had
+gains); inactive rules keep theirs, as the paper says. Only a certified
+:class:`~efuzzy.types.Design` ever writes gains.
+
+When the design fails, :attr:`PDCController.fallback` decides what happens:
+
+``"keep"``
+    keep every rule's previous certified gains; a rule that never had gains contributes
+    nothing (``K = 0, u0 = 0``, its activation still counted) -- the plain rule of the paper.
+``"withhold"``
+    as ``"keep"``, but rules without gains are left out of the PDC sum and the activations
+    of the remaining rules are renormalised (no rule without a certified gain acts at all).
+``"relax"`` (default)
+    if an active rule has no gains yet, redesign the same rules *without* the input-bound
+    LMIs; gains certified that way are applied and the step is recorded with
+    ``input_bound=False``. If that fails too, behave as ``"withhold"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validation import check_choice
+from .designer import Designer
+from .solver import Solver
+from .types import Design, RuleBase
+
+__all__ = ["PDCController", "StepDesign", "FALLBACKS"]
+
+FALLBACKS = ("keep", "withhold", "relax")
+
+
+@dataclass(frozen=True)
+class StepDesign:
+    """What the controller did about design at one step (one trajectory row's worth).
+
+    ``status`` is ``"unchanged"`` (no active model changed), ``"no-active-rule"``,
+    ``"certified"``, ``"relaxed"`` (certified without the input LMIs) or ``"failed"`` (no new
+    gains; the fallback acted).
+    """
+
+    status: str
+    n_designed: int = 0
+    margin: float = float("nan")
+    solve_time: float = 0.0
+    input_bound: bool = False
+    message: str = ""
+
+    @property
+    def attempted(self) -> bool:
+        return self.status in ("certified", "relaxed", "failed")
+
+    @property
+    def certified(self) -> bool:
+        return self.status in ("certified", "relaxed")
+
+
+class PDCController:
+    """Per-rule gain store and online redesign policy.
+
+    Parameters
+    ----------
+    designer : the designer; it sees only rule-base snapshots.
+    solver : the SDP solver handed to the designer (None: the designer's default).
+    fallback : see module docstring.
+    """
+
+    def __init__(
+        self, designer: Designer, solver: Solver | None = None, fallback: str = "relax"
+    ) -> None:
+        self.designer = designer
+        self.solver = solver
+        self.fallback = check_choice("fallback", fallback, FALLBACKS)
+        self._relaxed: Designer | None = None
+        self._n = self._m = 0
+        self._K = np.zeros((0, 0, 0))
+        self._u0 = np.zeros((0, 0))
+        self._rev = np.zeros(0, dtype=np.int64)
+
+    # ---------------------------------------------------------------- storage
+    def _ensure(self, rb: RuleBase) -> None:
+        c, n, m = rb.n_rules, rb.n_states, rb.n_inputs
+        if (n, m) != (self._n, self._m):
+            self._n, self._m = n, m
+            self._K = np.zeros((0, m, n))
+            self._u0 = np.zeros((0, m))
+            self._rev = np.zeros(0, dtype=np.int64)
+        old = self._rev.shape[0]
+        if c > old:
+            cap = max(c, 2 * old, 16)
+            K = np.zeros((cap, m, n))
+            u0 = np.zeros((cap, m))
+            rev = np.full(cap, -1, dtype=np.int64)
+            K[:old], u0[:old], rev[:old] = self._K, self._u0, self._rev
+            self._K, self._u0, self._rev = K, u0, rev
+
+    def has_gains(self, rules: np.ndarray) -> np.ndarray:
+        """Whether each of ``rules`` holds certified gains."""
+        return self._rev[rules] >= 0
+
+    def gains(self, rule: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(K^i, u0^i)`` of a rule, or None if it never had certified gains."""
+        if rule >= self._rev.shape[0] or self._rev[rule] < 0:
+            return None
+        return self._K[rule].copy(), self._u0[rule].copy()
+
+    def _store(self, design: Design, rb: RuleBase) -> None:
+        idx = np.asarray(design.rules, dtype=np.intp)
+        self._K[idx] = design.K
+        self._u0[idx] = design.u0
+        self._rev[idx] = rb.revision[idx]
+
+    # ----------------------------------------------------------------- design
+    def _relaxed_designer(self) -> Designer | None:
+        if self._relaxed is None:
+            relax = getattr(self.designer, "without_input_bound", None)
+            self._relaxed = relax() if relax is not None else None
+        return self._relaxed
+
+    def update(self, rb: RuleBase, x: np.ndarray) -> StepDesign:
+        """Redesign the active rules of ``x`` if any of their models changed."""
+        self._ensure(rb)
+        active = rb.active(x)
+        if active.size == 0:
+            return StepDesign("no-active-rule")
+        if np.all(self._rev[active] == rb.revision[active]):
+            return StepDesign("unchanged")
+        design = self.designer.design(rb, x, active, self.solver)
+        if design.certified:
+            self._store(design, rb)
+            return StepDesign(
+                "certified", active.size, design.margin, design.solve_time,
+                design.input_bound, design.message,
+            )
+        time = design.solve_time
+        if self.fallback == "relax" and not np.all(self.has_gains(active)):
+            relaxed = self._relaxed_designer()
+            if relaxed is not None:
+                second = relaxed.design(rb, x, active, self.solver)
+                time += second.solve_time
+                if second.certified:
+                    self._store(second, rb)
+                    return StepDesign(
+                        "relaxed", active.size, second.margin, time, False,
+                        f"{design.message}; relaxed: {second.message}",
+                    )
+        return StepDesign("failed", active.size, design.margin, time, False, design.message)
+
+    # ---------------------------------------------------------------- control
+    def control(self, rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """PDC input, eq. (controlest): ``(u, K-part of u)`` at state ``x``."""
+        self._ensure(rb)
+        mu = rb.activations(x)
+        idx = np.flatnonzero(mu)
+        if self.fallback != "keep":
+            idx = idx[self._rev[idx] >= 0]
+        w = mu[idx]
+        if idx.size == 0 or w.sum() == 0.0:
+            zero = np.zeros(self._m)
+            return zero, zero.copy()
+        if self.fallback != "keep":
+            w = w / w.sum()
+        lin = w @ (self._K[idx] @ x)
+        return lin + w @ self._u0[idx], lin

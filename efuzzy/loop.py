@@ -1,0 +1,114 @@
+"""The closed loop of Fig. 1, one time step at a time.
+
+One step ``k`` of :class:`ClosedLoop`::
+
+    y(k)  = x(k) + v(k)                        measurement (noise optional)
+    learner.learn_one(e(k-1), u(k-1), e(k))    e = y - x*: learner coordinates (setpoint x*)
+    rb    = learner.rule_base()                the only thing the designer sees
+    in the control window [k_on, k_off):
+        controller.update(rb, e(k))            redesign active rules whose models changed
+        u(k) = controller.control(rb, e(k))    PDC, eq. (controlest)
+    otherwise u(k) = 0
+    x~(k+1) = learner.predict_one(e(k), u(k))  a-priori estimate, for eq. (rmsee)
+    x(k+1) = plant.step(k, x(k), u(k)) + w(k)  the real plant (eq. hen2), process noise optional
+
+The designer never receives the plant; the learner never receives the designer.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_vector, check_int, check_range
+from .controller import PDCController
+from .errors import ValidationError
+from .learner import Learner
+from .plant import Plant
+
+__all__ = ["ClosedLoop"]
+
+
+class ClosedLoop:
+    """Stateful closed loop: plant, evolving learner and evolving PDC controller.
+
+    Parameters
+    ----------
+    plant, learner : configured instances.
+    controller : a :class:`~efuzzy.controller.PDCController`, or None for an open loop.
+    control : ``(k_on, k_off)``: the controller acts for ``k_on <= k < k_off``.
+    x0 : initial state (default: the plant's).
+    setpoint : equilibrium ``x*`` to regulate to; learner and controller work in the shifted
+        coordinates ``e = x - x*`` (default: the origin).
+    measurement_noise, process_noise : standard deviations of Gaussian noise added to what the
+        learner and controller see, and to the plant's next state.
+    seed : seed of the noise generator.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        learner: Learner,
+        controller: PDCController | None = None,
+        control: tuple[int, int] | None = (500, 600),
+        x0: Any = None,
+        setpoint: Any = None,
+        measurement_noise: float = 0.0,
+        process_noise: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        n = plant.n_states
+        self.plant, self.learner, self.controller = plant, learner, controller
+        if control is None:
+            self.k_on = self.k_off = -1
+        else:
+            if len(control) != 2:
+                raise ValidationError(f"control must be a pair (k_on, k_off), got {control!r}")
+            self.k_on = check_int("control[0] (k_on)", control[0], 0)
+            self.k_off = check_int("control[1] (k_off)", control[1], self.k_on)
+        self.x = as_vector("x0", plant.x0 if x0 is None else x0, n)
+        self.setpoint = np.zeros(n) if setpoint is None else as_vector("setpoint", setpoint, n)
+        self.measurement_noise = check_range("measurement_noise", measurement_noise, 0.0)
+        self.process_noise = check_range("process_noise", process_noise, 0.0)
+        self._rng = np.random.default_rng(check_int("seed", seed, 0))
+        self.k = 0
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._zero_u = np.zeros(plant.n_inputs)
+
+    def _measure(self) -> np.ndarray:
+        y = self.x
+        if self.measurement_noise:
+            y = y + self._rng.normal(0.0, self.measurement_noise, y.shape)
+        return y - self.setpoint
+
+    def in_window(self, k: int) -> bool:
+        return self.k_on <= k < self.k_off
+
+    def step(self) -> dict[str, Any]:
+        """Advance one step; return the step's record (state, input, design, estimate)."""
+        k, x = self.k, self.x
+        e = self._measure()
+        if self._prev is not None:
+            self.learner.learn_one(self._prev[0], self._prev[1], e)
+        rb = self.learner.rule_base()
+        record: dict[str, Any] = {"k": k, "x": x, "e": e, "rules": rb.n_rules}
+        u = u_lin = self._zero_u
+        design = None
+        if self.controller is not None and self.in_window(k):
+            design = self.controller.update(rb, e)
+            u, u_lin = self.controller.control(rb, e)
+        record.update(
+            u=u, u_linear=u_lin, active=int(rb.active(e).size) if rb.n_rules else 0,
+            design=design, estimate=self.learner.predict_one(e, u),
+        )
+        x_next = self.plant.step(k, x, u)
+        if not np.all(np.isfinite(x_next)):
+            raise FloatingPointError(f"the plant state became non-finite at k={k}: {x_next}")
+        if self.process_noise:
+            x_next = x_next + self._rng.normal(0.0, self.process_noise, x_next.shape)
+        self._prev = (e, u)
+        self.x = np.asarray(x_next, dtype=float)
+        self.k = k + 1
+        return record
+

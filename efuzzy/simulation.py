@@ -1,0 +1,168 @@
+"""``efuzzy.simulate``: one call runs the evolving closed loop and measures it (section 4.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from threadpoolctl import threadpool_limits
+
+from . import metrics as M
+from ._validation import as_vector, check_int
+from .controller import PDCController
+from .errors import ValidationError
+from .loop import ClosedLoop
+from .plants.adapters import as_plant
+from .registry import make
+
+__all__ = ["simulate", "SimulationResult"]
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`.
+
+    Attributes
+    ----------
+    trajectory : one row per step ``k``: states ``x1..xn``, inputs ``u1..um`` and their linear
+        parts ``u_lin1..``, ``rules``, ``active``, ``design`` (status), ``margin``,
+        ``solve_time``, ``input_bound``, one-step estimates ``xhat1..`` of ``x(k+1)``.
+    metrics : ``rules``, ``rmse``, ``settling_steps``, ``energy``, ``max_abs_u``,
+        ``max_abs_u_linear``, ``certified_fraction`` and design counters.
+    loop : the :class:`~efuzzy.loop.ClosedLoop` at the end of the run (learner, controller).
+    """
+
+    trajectory: pd.DataFrame
+    metrics: dict[str, Any]
+    loop: ClosedLoop = field(repr=False)
+
+
+def _trajectory(records: list[dict], n: int, m: int, setpoint: np.ndarray) -> pd.DataFrame:
+    steps = len(records)
+    X = np.array([r["x"] for r in records]).reshape(steps, n)
+    U = np.array([r["u"] for r in records]).reshape(steps, m)
+    UL = np.array([r["u_linear"] for r in records]).reshape(steps, m)
+    est = np.full((steps, n), np.nan)
+    for i, r in enumerate(records):
+        if r["estimate"] is not None:
+            est[i] = r["estimate"] + setpoint
+    cols: dict[str, Any] = {"k": [r["k"] for r in records]}
+    cols.update({f"x{j + 1}": X[:, j] for j in range(n)})
+    cols.update({f"u{j + 1}": U[:, j] for j in range(m)})
+    cols.update({f"u_lin{j + 1}": UL[:, j] for j in range(m)})
+    cols["rules"] = [r["rules"] for r in records]
+    cols["active"] = [r["active"] for r in records]
+    designs = [r["design"] for r in records]
+    cols["design"] = [d.status if d is not None else "off" for d in designs]
+    cols["margin"] = [d.margin if d is not None else np.nan for d in designs]
+    cols["solve_time"] = [d.solve_time if d is not None else 0.0 for d in designs]
+    cols["input_bound"] = [bool(d.input_bound) if d is not None else False for d in designs]
+    cols.update({f"xhat{j + 1}": est[:, j] for j in range(n)})
+    return pd.DataFrame(cols)
+
+
+def _metrics(
+    traj: pd.DataFrame, n: int, m: int, k_on: int, k_off: int, setpoint: np.ndarray,
+    bands: Any,
+) -> dict[str, Any]:
+    X = traj[[f"x{j + 1}" for j in range(n)]].to_numpy() - setpoint
+    xhat = traj[[f"xhat{j + 1}" for j in range(n)]].to_numpy()[:-1] - setpoint
+    ok = np.all(np.isfinite(xhat), axis=1)
+    out: dict[str, Any] = {
+        "rules": int(traj["rules"].iloc[-1]),
+        "rmse": M.rmse(X[1:][ok], xhat[ok]) if ok.any() else float("nan"),
+    }
+    window = slice(k_on, k_off)
+    status = traj["design"].iloc[window]
+    attempted = status.isin(["certified", "relaxed", "failed"])
+    if k_off > k_on:
+        if bands is None:
+            reach = np.max(np.abs(X[:k_on]), axis=0) if k_on > 0 else np.ones(n)
+            bands = 0.02 * reach
+        Xw = X[window]
+        U = traj[[f"u{j + 1}" for j in range(m)]].to_numpy()[window]
+        UL = traj[[f"u_lin{j + 1}" for j in range(m)]].to_numpy()[window]
+        peak, peak_lin = M.input_peaks(U, UL)
+        out.update(
+            settling_steps=M.settling_steps(Xw, bands),
+            energy=M.energy(Xw),
+            max_abs_u=peak,
+            max_abs_u_linear=peak_lin,
+            certified_fraction=float(status.isin(["certified", "relaxed"]).sum() / attempted.sum())
+            if attempted.any() else float("nan"),
+            designs=int(attempted.sum()),
+            design_failures=int((status == "failed").sum()),
+            relaxed_designs=int((status == "relaxed").sum()),
+            final_error=float(np.linalg.norm(Xw[-1])),
+        )
+    return out
+
+
+def simulate(
+    plant: Any,
+    learner: Any,
+    designer: Any = None,
+    solver: Any = None,
+    steps: int = 600,
+    control: tuple[int, int] | None = (500, 600),
+    x0: Any = None,
+    *,
+    fallback: str = "relax",
+    setpoint: Any = None,
+    bands: Any = None,
+    measurement_noise: float = 0.0,
+    process_noise: float = 0.0,
+    seed: int = 0,
+) -> SimulationResult:
+    """Run the evolving closed loop of Fig. 1 and measure it.
+
+    Parameters
+    ----------
+    plant : Plant instance, registry name, class, or a discrete-time python-control system
+        (``control.NonlinearIOSystem`` with ``dt=True``, or a discrete ``StateSpace``).
+    learner, designer, solver : instance, registry name or class (``designer=None``: open
+        loop; ``solver=None``: the designer's default).
+    steps : number of steps ``k = 0 .. steps-1``.
+    control : ``(k_on, k_off)`` window of the controller, inside ``[0, steps]``.
+    x0 : initial state (default: the plant's).
+    fallback : what a failed design does, see :mod:`efuzzy.controller`.
+    setpoint : equilibrium to regulate to (default: origin).
+    bands : settling bands per state (default: 2 % of the largest ``|x_j - x*_j|`` before
+        ``k_on``, the paper's rule; for the Henon map the paper quotes 0.0256 and 0.0077).
+    measurement_noise, process_noise, seed : Gaussian noise, see :class:`ClosedLoop`.
+
+    Returns
+    -------
+    SimulationResult
+        ``trajectory`` (pandas, one row per step) and ``metrics``; settling steps, energy and
+        input peaks are taken over the steps ``k_on <= k < k_off`` at which the controller acts
+        (``settling_steps`` is None when the state is outside the band at ``k_off - 1``).
+    """
+    steps = check_int("steps", steps, 1)
+    plant = as_plant(plant)
+    learner = make("learner", learner)
+    window = (steps, steps) if control is None else control
+    if len(window) != 2 or not (0 <= window[0] <= window[1] <= steps):
+        raise ValidationError(
+            f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= steps={steps}, "
+            f"got {control!r}"
+        )
+    controller = None
+    if designer is not None:
+        designer = make("designer", designer)
+        solver = None if solver is None else make("solver", solver)
+        controller = PDCController(designer, solver, fallback)
+    if bands is not None:
+        bands = as_vector("bands", bands, plant.n_states)
+    loop = ClosedLoop(
+        plant, learner, controller, window, x0, setpoint, measurement_noise, process_noise, seed
+    )
+    with threadpool_limits(1):
+        records = [loop.step() for _ in range(steps)]
+    traj = _trajectory(records, plant.n_states, plant.n_inputs, loop.setpoint)
+    metrics = _metrics(
+        traj, plant.n_states, plant.n_inputs, window[0], window[1], loop.setpoint, bands
+    )
+    return SimulationResult(traj, metrics, loop)
