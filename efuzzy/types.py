@@ -89,7 +89,8 @@ class RuleBase:
         """Normalised activations ``mu^ir`` of state ``x``, eq. (boundc); all zero if none."""
         if self.n_rules == 0:
             return np.zeros(0)
-        return granules.activations(self.granule_coordinates(x), self.lower, self.upper, self.rho)[1]
+        z = self.granule_coordinates(x)
+        return granules.activations(z, self.lower, self.upper, self.rho)[1]
 
     def active(self, x: np.ndarray) -> np.ndarray:
         """Indices of the rules active at ``x`` (``mu^ir > 0``), in increasing order."""
