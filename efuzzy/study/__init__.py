@@ -1,0 +1,27 @@
+"""Studies: a TOML file -> a grid of runs on any executor -> a resumable results store.
+
+>>> from efuzzy.study import load, run_study
+>>> result = run_study(load("studies/table1.toml"), out="out/table1")  # doctest: +SKIP
+
+See ``docs/studies.md`` for the file format and :mod:`efuzzy.study.experiments` for the
+contract an experiment kind fulfils. Submodules are imported on first use, so a worker that
+only runs experiments never imports the reporting stack (matplotlib).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "EXPERIMENTS": "experiments", "experiment": "experiments", "report": "report",
+    "StudyResult": "runner", "run_study": "runner", "Run": "spec", "Study": "spec",
+    "load": "spec", "Store": "store",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'efuzzy.study' has no attribute {name!r}")
+    return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)

@@ -1,0 +1,312 @@
+"""Reports of a study from its store: result files, ``summary.md`` and figures.
+
+:func:`write_outputs` is what both ``efuzzy run`` and ``efuzzy report DIR`` end with, so a
+report rebuilt from the store alone is identical to the one written by the run.
+
+``summary.md`` holds the side-by-side table with the study's reference data (mean over
+seeds), the pivot tables chosen in ``[[report.pivot]]`` (each with a standard plot: the metric
+against the index, one line per ``columns`` value) and the failed runs. Figures listed in
+``[[figures]]`` are drawn by the kinds in :data:`FIGURE_KINDS`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import plots
+from ..errors import ConfigError, EfuzzyError
+
+__all__ = ["FIGURE_KINDS", "FigureKind", "check_figure", "markdown_table", "side_by_side",
+           "pivot_tables", "main_table", "summary", "write_outputs", "report"]
+
+
+def _fmt(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "--"
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value)).lower()
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def markdown_table(df: pd.DataFrame, index: bool = False) -> str:
+    """A GitHub-flavoured Markdown table (missing values as ``--``)."""
+    if index:
+        df = df.reset_index()
+    header = [str(c) for c in df.columns]
+    rows = [[_fmt(v) for v in row] for row in df.itertuples(index=False, name=None)]
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+    rule = "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|"
+    return "\n".join([line(header), rule] + [line(r) for r in rows])
+
+
+def _ok(results: pd.DataFrame) -> pd.DataFrame:
+    return results[results["status"] == "ok"] if len(results) else results
+
+
+def side_by_side(study, results: pd.DataFrame) -> pd.DataFrame | None:
+    """Our results (mean over seeds) next to the study's reference values, per reference row.
+
+    Columns: the reference's ``on`` columns, then for each value column ``m``: ``m`` (ours),
+    ``m (label)`` (the reference's) and ``Δ m %`` (relative difference).
+    """
+    ref = study.reference
+    if not ref:
+        return None
+    label = ref.get("label", "reference")
+    on = list(ref["on"])
+    refdf = pd.DataFrame(ref["rows"], columns=ref["columns"])
+    values = [c for c in refdf.columns if c not in on]
+    ok = _ok(results)
+    present = [v for v in values if v in ok.columns]
+    ours = (ok.groupby(on, sort=False)[present].mean() if len(ok) and present
+            else pd.DataFrame(columns=on + present).set_index(on))
+    merged = refdf.merge(ours.reset_index(), on=on, how="left", suffixes=(f" ({label})", ""))
+    out = merged[on].copy()
+    for v in values:
+        theirs = merged[f"{v} ({label})"] if v in present else refdf[v]
+        mine = merged[v] if v in present else pd.Series(np.nan, index=merged.index)
+        out[v] = mine
+        out[f"{v} ({label})"] = theirs
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = 100.0 * (mine.astype(float) - theirs.astype(float)) / theirs.astype(float)
+        out[f"Δ {v} %"] = rel.map(lambda r: None if pd.isna(r) else f"{r:+.1f}")
+    return out
+
+
+def pivot_tables(study, results: pd.DataFrame) -> list[tuple[str, str, pd.DataFrame]]:
+    """``(title, values, table)`` for each ``[[report.pivot]]`` and each of its value columns."""
+    ok = _ok(results)
+    out = []
+    for spec in study.pivots:
+        values = spec["values"] if isinstance(spec["values"], list) else [spec["values"]]
+        for value in values:
+            agg = spec.get("aggfunc", "mean")
+            title = spec.get("title") or f"{value} ({agg})"
+            if len(values) > 1 and spec.get("title"):
+                title = f"{spec['title']}: {value}"
+            if value not in ok.columns or not len(ok):
+                out.append((title, value, pd.DataFrame()))
+                continue
+            table = pd.pivot_table(ok, index=spec["index"], columns=spec.get("columns"),
+                                   values=value, aggfunc=agg, dropna=False, sort=False)
+            out.append((title, value, table))
+    return out
+
+
+def main_table(study, results: pd.DataFrame) -> pd.DataFrame:
+    """The table ``efuzzy run`` prints: side by side, else the first pivot, else the results."""
+    table = side_by_side(study, results)
+    if table is not None:
+        return table
+    pivots = pivot_tables(study, results)
+    if pivots:
+        return pivots[0][2].reset_index()
+    skip = {"key", "error", "traceback"}
+    varying = [c for c in study.config_columns if results[c].astype(str).nunique() > 1] if len(
+        results) else []
+    metrics = [c for c in results.columns
+               if c not in skip and c not in study.config_columns and c != "seed"]
+    return results[varying + ["seed"] + metrics] if len(results) else results
+
+
+def summary(study, results: pd.DataFrame, notes: list[str] = ()) -> str:
+    """The text of ``summary.md``."""
+    n_ok = int((results["status"] == "ok").sum()) if len(results) else 0
+    missing = len(study.runs()) - len(results)
+    lines = [f"# {study.title or study.name}", ""]
+    if study.description:
+        lines += [study.description.strip(), ""]
+    lines += [f"Study `{study.name}`, experiment `{study.experiment}`: {len(study.runs())} runs, "
+              f"{n_ok} ok, {len(results) - n_ok} failed"
+              + (f", {missing} not run yet." if missing else "."), ""]
+    table = side_by_side(study, results)
+    if table is not None:
+        ref = study.reference
+        source = f" ({ref['source']})" if ref.get("source") else ""
+        lines += [f"## Side by side with the {ref.get('label', 'reference')}{source}", "",
+                  "Our values are means over seeds; Δ is relative to the reference.", "",
+                  markdown_table(table), ""]
+    for title, _, pivot in pivot_tables(study, results):
+        lines += [f"## {title}", ""]
+        lines += [markdown_table(pivot, index=True) if len(pivot) else "(no results)", ""]
+    failed = results[results["status"] != "ok"] if len(results) else results
+    if len(failed):
+        varying = [c for c in study.config_columns if c in failed.columns]
+        lines += ["## Failed runs", "", markdown_table(
+            failed[["key"] + varying + ["seed", "error"]]), ""]
+    if notes:
+        lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------- figures
+@dataclass(frozen=True)
+class FigureData:
+    """What a figure kind sees: the study, its result rows and its store."""
+
+    study: Any
+    results: pd.DataFrame
+    store: Any
+
+    def select(self, where: Mapping[str, Any] | None = None) -> pd.DataFrame:
+        """Successful runs matching ``where`` (column -> value or list), first seed only."""
+        rows = _ok(self.results)
+        for col, want in (where or {}).items():
+            if col not in rows.columns:
+                raise ConfigError(f"figure 'where' column {col!r} is not a result column")
+            rows = rows[rows[col].isin(want if isinstance(want, list) else [want])]
+        rows = rows[rows["seed"] == rows["seed"].min()] if len(rows) else rows
+        if not len(rows):
+            raise EfuzzyError(f"no successful run matches where={dict(where or {})}")
+        return rows
+
+    def artifact(self, key: str, name: str) -> pd.DataFrame:
+        table = self.store.read_artifact(key, name)
+        if table is None:
+            raise EfuzzyError(f"run {key} stored no {name!r} artifact (does the experiment "
+                              "record history? e.g. [params] history = true)")
+        return table
+
+    def label(self, row: pd.Series, by: str | None) -> str:
+        return f"{_greek(by)} = {_fmt(row[by])}" if by else str(row["key"])
+
+
+def _greek(name: str) -> str:
+    return {"rho": "ρ", "zeta": "ζ", "alpha": "α", "beta": "β"}.get(name, name)
+
+
+def _by(data: FigureData, by: str | None) -> str | None:
+    if by is not None:
+        return by
+    varying = [c for c in data.study.config_columns
+               if c in data.results and data.results[c].astype(str).nunique() > 1]
+    return varying[0] if varying else None
+
+
+def _sorted(rows: pd.DataFrame, by: str | None) -> pd.DataFrame:
+    return rows.sort_values(by, kind="stable") if by else rows
+
+
+def _fig_phase(data: FigureData, where=None, title: str = "Phase plane of the uncontrolled map"):
+    row = data.select(where).iloc[0]
+    return plots.phase_portrait(data.artifact(row["key"], "trajectory"), title=title)
+
+
+def _fig_granules(data: FigureData, where=None, by=None, title: str = ""):
+    by = _by(data, by)
+    rows = _sorted(data.select(where), by)
+    panels = [(data.label(r, by), data.artifact(r["key"], "granules"),
+               data.artifact(r["key"], "trajectory")) for _, r in rows.iterrows()]
+    return plots.granule_partition(panels, title=title)
+
+
+def _fig_rules(data: FigureData, where=None, by=None,
+               title: str = "Rule-base evolution"):
+    by = _by(data, by)
+    rows = _sorted(data.select(where), by)
+    histories = {data.label(r, by): data.artifact(r["key"], "trajectory")
+                 for _, r in rows.iterrows()}
+    return plots.rule_evolution(histories, title=title)
+
+
+def _fig_metric(data: FigureData, x: str, y: str, hue: str | None = None, where=None,
+                title: str = ""):
+    rows = data.select(where) if where else _ok(data.results)
+    return plots.metric_lines(rows, x, y, hue, title=title)
+
+
+@dataclass(frozen=True)
+class FigureKind:
+    """A figure a study can list: its drawing function and the options it takes."""
+
+    func: Callable[..., Any]
+    required: tuple[str, ...] = ()
+    optional: tuple[str, ...] = ("where", "title")
+
+
+#: Figure kinds by name (``[[figures]] kind = ...``); every entry also takes ``file``.
+FIGURE_KINDS: dict[str, FigureKind] = {
+    "phase-portrait": FigureKind(_fig_phase),
+    "granules": FigureKind(_fig_granules, optional=("where", "by", "title")),
+    "rule-evolution": FigureKind(_fig_rules, optional=("where", "by", "title")),
+    "metric": FigureKind(_fig_metric, required=("x", "y"), optional=("hue", "where", "title")),
+}
+
+
+def check_figure(entry: Mapping[str, Any], where: str) -> list[str]:
+    """Problems with one ``[[figures]]`` entry."""
+    from .spec import _hint, _unknown
+
+    kind = entry.get("kind")
+    if kind not in FIGURE_KINDS:
+        return [f"{where}: unknown figure kind {kind!r}{_hint(str(kind), FIGURE_KINDS)}; "
+                f"valid: {', '.join(FIGURE_KINDS)}"]
+    spec = FIGURE_KINDS[kind]
+    problems = _unknown(where, entry, ("kind", "file", *spec.required, *spec.optional))
+    problems += [f"{where}: figure kind {kind!r} needs {k!r}" for k in spec.required
+                 if k not in entry]
+    file = entry.get("file", "")
+    if not isinstance(file, str) or "/" in file or (file and not file.endswith(".png")):
+        problems.append(f"{where}: 'file' must be a bare file name ending in .png, got {file!r}")
+    return problems
+
+
+def _draw(name: str, func: Callable[[], Any], out: Path, files: list[Path],
+          notes: list[str]) -> None:
+    try:
+        fig = func()
+    except (EfuzzyError, KeyError, ValueError) as exc:
+        notes.append(f"figure `{name}` not drawn: {exc}")
+        return
+    files.append(plots.save(fig, out / name))
+
+
+def write_outputs(study, store):
+    """Write ``results.parquet``, ``results.csv``, ``summary.md`` and figures; return them."""
+    from .runner import StudyResult
+
+    out = store.out
+    results = store.load([r.key for r in study.runs()])
+    files = [out / "results.parquet", out / "results.csv"]
+    results.to_parquet(files[0], index=False)
+    results.to_csv(files[1], index=False)
+    notes: list[str] = []
+    data = FigureData(study, results, store)
+    for entry in study.figures:
+        options = {k: v for k, v in entry.items() if k not in ("kind", "file")}
+        func = FIGURE_KINDS[entry["kind"]].func
+        name = entry.get("file") or f"{entry['kind']}.png"
+        _draw(name, lambda f=func, o=options: f(data, **o), out, files, notes)
+    for i, spec in enumerate(study.pivots):
+        index = spec["index"]
+        if spec.get("plot", True) and isinstance(index, str):
+            values = spec["values"] if isinstance(spec["values"], list) else [spec["values"]]
+            for value in values:
+                _draw(f"pivot{i + 1}-{value}.png",
+                      lambda v=value, x=index, s=spec: _fig_metric(
+                          data, x, v, s.get("columns"), title=s.get("title", "")),
+                      out, files, notes)
+    text = summary(study, results, notes)
+    (out / "summary.md").write_text(text)
+    files.insert(2, out / "summary.md")
+    return StudyResult(results, main_table(study, results), text, files)
+
+
+def report(out: str | Path):
+    """Rebuild every output of the study in ``out`` from its store alone."""
+    from .store import Store
+
+    store = Store(out)
+    return write_outputs(store.load_study(), store)
