@@ -328,12 +328,17 @@ def test_registry_rejects_unknown_parameter_of_new_plant():
         efuzzy.make("plant", "henon-tv", alfa=1.3)
 
 
-# --- the "add a plant" tutorial ------------------------------------------------------------
+# --- the tutorials' code blocks -----------------------------------------------------------
+
+
+def tutorial_code(name: str) -> str:
+    """The first python code block of ``docs/tutorials/<name>.md``."""
+    text = (DOCS / "tutorials" / f"{name}.md").read_text()
+    return re.search(r"```python\n(.*?)```", text, re.S).group(1)
 
 
 def test_tutorial_plant_is_twenty_lines_and_runs():
-    text = (DOCS / "tutorials" / "add-a-plant.md").read_text()
-    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    code = tutorial_code("add-a-plant")
     assert len([line for line in code.splitlines() if line.strip()]) <= 20
     namespace: dict = {}
     exec(compile(code, "add-a-plant.md", "exec"), namespace)
@@ -341,3 +346,23 @@ def test_tutorial_plant_is_twenty_lines_and_runs():
     xs = plant.equilibrium
     np.testing.assert_allclose(plant.step(0, xs, np.zeros(1)), xs, atol=1e-15)
     assert isinstance(efuzzy.make("plant", namespace["Logistic"], r=3.9), efuzzy.Plant)
+
+
+def test_tutorial_designer_certifies_only_schur_rules():
+    namespace: dict = {}
+    exec(compile(tutorial_code("add-a-designer"), "add-a-designer.md", "exec"), namespace)
+    designer = namespace["FixedGain"]()
+
+    def rule_base(c):  # the Henon map's local models around x1 = c, eq. (hen2)
+        A = np.array([[[-2 * 1.4 * ci, 1.0], [0.3, 0.0]] for ci in c])
+        return efuzzy.RuleBase(
+            lower=np.zeros((len(c), 2)), upper=np.ones((len(c), 2)), a0=np.ones((len(c), 2)),
+            A=A, B=np.tile([[1.0], [0.0]], (len(c), 1, 1)), revision=np.zeros(len(c)),
+            rho=0.3, offset=np.zeros(2), scale=np.ones(2),
+        )
+
+    good = designer.design(rule_base([0.0, 0.3]), np.zeros(2), np.array([0, 1]))
+    assert good.certified and good.margin == pytest.approx(1 - 2 * 1.4 * 0.3)
+    np.testing.assert_allclose(good.u0, [[-1.0], [-1.0]])
+    bad = designer.design(rule_base([0.0, 0.4]), np.zeros(2), np.array([0, 1]))
+    assert not bad.certified and bad.K is None and bad.margin == pytest.approx(1 - 1.12)

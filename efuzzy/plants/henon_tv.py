@@ -100,8 +100,10 @@ class TimeVaryingHenon(Plant):
 
     Parameters
     ----------
-    alpha, beta : Schedule
-        Map coefficients (defaults 1.4, 0.3).
+    alpha : Schedule
+        Coefficient of ``x1^2`` (default 1.4).
+    beta : Schedule
+        Coefficient of ``x1`` in the second equation (default 0.3).
     constant : Schedule
         Constant term ``c(k)`` of the first equation (default 1).
     input_gain : Schedule

@@ -35,8 +35,12 @@ class Lorenz(Plant):
 
     Parameters
     ----------
-    sigma, r, b : float > 0
-        Prandtl number, Rayleigh number ratio and geometric factor (defaults 10, 28, 8/3).
+    sigma : float > 0
+        Prandtl number (default 10).
+    r : float > 0
+        Rayleigh number relative to its critical value (default 28).
+    b : float > 0
+        Geometric factor (default 8/3).
     dt : float > 0
         Sampling step in time units (default 0.01).
     substeps : int >= 1

@@ -6,6 +6,7 @@ import pytest
 pytest.importorskip("efuzzy.testing.checks_plant")
 pytest.importorskip("efuzzy.testing.checks_designer")
 
+# --8<-- [start:conformance]
 from efuzzy.testing import parametrize_with_checks  # noqa: E402
 
 from efuzzy_duffing import Duffing, PolePlacement  # noqa: E402
@@ -14,3 +15,4 @@ from efuzzy_duffing import Duffing, PolePlacement  # noqa: E402
 @parametrize_with_checks([Duffing, PolePlacement])
 def test_conformance(check):
     check()
+# --8<-- [end:conformance]
