@@ -6,19 +6,22 @@ so both see exactly the same activations.
 
 A granule of rule ``i`` is stored by its support ``[l^i, L^i]`` per state dimension; SS-FBeM
 always keeps the core at the midpoint, ``lambda^i = Lambda^i = (l^i + L^i) / 2``.
+
+With ``d_l = z - l`` and ``d_L = z - L`` the core distance is ``z - lambda = (d_l + d_L) / 2``,
+so every quantity below is a few element-wise operations on two ``(c, n)`` arrays.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["in_expansion_region", "similarity", "activations"]
+__all__ = ["evaluate", "in_expansion_region", "similarity", "activations"]
 
 
-def in_expansion_region(z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho: float):
-    """Whether ``z`` lies in the expansion region of each granule, eq. (exp).
-
-    ``E^i_psi = [L^i_psi - rho, l^i_psi + rho]`` in every dimension psi.
+def evaluate(
+    z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Similarity to, and expansion-region membership of, every granule in one pass.
 
     Parameters
     ----------
@@ -28,9 +31,31 @@ def in_expansion_region(z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho
 
     Returns
     -------
+    s : (c,) float
+        ``S(z, M^i)``, eq. (sss).
+    inside : (c,) bool
+        Whether ``z`` lies in the expansion region ``E^i``, eq. (exp).
+    """
+    dl = z - lower
+    du = z - upper
+    dist = np.abs(dl) + np.abs(du) + 2.0 * np.abs(dl + du)
+    s = 1.0 - dist.sum(axis=1) / (6.0 * z.shape[0])
+    inside = ((du >= -rho) & (dl <= rho)).all(axis=1)
+    return s, inside
+
+
+def in_expansion_region(
+    z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho: float
+) -> np.ndarray:
+    """Whether ``z`` lies in the expansion region of each granule, eq. (exp).
+
+    ``E^i_psi = [L^i_psi - rho, l^i_psi + rho]`` in every dimension psi.
+
+    Returns
+    -------
     (c,) bool
     """
-    return np.all((z >= upper - rho) & (z <= lower + rho), axis=1)
+    return evaluate(z, lower, upper, rho)[1]
 
 
 def similarity(z: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -43,25 +68,30 @@ def similarity(z: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
     -------
     (c,) float
     """
-    n = z.shape[0]
-    core = 0.5 * (lower + upper)
-    dist = np.abs(z - lower) + 4.0 * np.abs(z - core) + np.abs(z - upper)
-    return 1.0 - dist.sum(axis=1) / (6.0 * n)
+    return evaluate(z, lower, upper, 0.0)[0]
 
 
-def activations(z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho: float):
+def activations(
+    z: np.ndarray, lower: np.ndarray, upper: np.ndarray, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Raw and normalised rule activations of ``z``, eqs. (sss), (exp) and (boundc).
 
-    ``mu^i = S(z, M^i)`` when ``z`` lies in the expansion region ``E^i``, else 0 (and never
-    negative); ``mu^ir = mu^i / sum_j mu^j`` when any rule is active, else all zero.
+    ``mu^i = S(z, M^i)`` when ``z`` lies in the expansion region ``E^i``, else 0;
+    ``mu^ir = mu^i / sum_j mu^j`` when any rule is active, else all zero.
+
+    Inside ``E^i`` the similarity is at least ``1 - rho > 0`` for a granule of width at most
+    ``rho``: each per-dimension term of eq. (sss) is at most ``3 w <= 3 rho`` inside the
+    support and ``6 |z - lambda| <= 6 rho`` beyond it, so a rule of the learner is never
+    active with a non-positive activation (``rho < 1``); the clip at 0 only guards snapshots
+    built elsewhere.
 
     Returns
     -------
     mu : (c,) raw activations.
     mu_r : (c,) normalised activations (sum to 1 whenever a rule is active).
     """
-    s = similarity(z, lower, upper)
-    mu = np.where(in_expansion_region(z, lower, upper, rho), np.maximum(s, 0.0), 0.0)
+    s, inside = evaluate(z, lower, upper, rho)
+    mu = np.where(inside, np.maximum(s, 0.0), 0.0)
     total = mu.sum()
     mu_r = mu / total if total > 0.0 else mu
     return mu, mu_r

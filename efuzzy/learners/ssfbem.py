@@ -1,11 +1,16 @@
 """SS-FBeM: State-Space Fuzzy-set-Based evolving Modelling (section 2 of the paper).
 
 Rules ``R^i: IF x is M^i THEN x^i(k+1) = a0^i + A^i x(k) + B^i u(k)`` with trapezoidal
-granules ``M^i``, built from scratch from a data stream. Every per-sample operation is
+granules ``M^i``, built from scratch from a data stream. The granule algorithm is the paper's
+(expansion region eq. (exp), similarity eq. (sss), a point granule created when no expansion
+region holds ``x(k)``, otherwise the support of the most similar expandable granule ``i*``
+stretched to ``x(k)`` and its core moved to the midpoint). Every per-sample operation is
 vectorised over rules (no Python loop over rules); rule storage grows geometrically.
 
-The paper leaves several points open; each is a parameter here, and ``docs/paper-notes.md``
-records the defaults chosen and what each alternative measured on Table 1.
+The paper leaves the consequent learning open (initial model and covariance, which rules RLS
+updates) and its text trains only ``i*`` while eq. (outest) blends all active rules. Each
+choice is a parameter; ``docs/notes/learner.md`` records the defaults, the alternatives and
+their measured Table 1 figures (``python benchmarks/learner_options.py``).
 """
 
 from __future__ import annotations
@@ -24,9 +29,14 @@ from ..types import RuleBase
 __all__ = ["SSFBeM"]
 
 COORDINATES = ("raw", "minmax")
-RLS_UPDATES = ("winner", "active")
+RLS_UPDATES = ("winner", "active", "global")
+ESTIMATES = ("winner", "blend")
 INIT_MODELS = ("inherit", "zero", "paper")
+INIT_COVARIANCES = ("inherit", "prior")
+RLS_PRIORS = ("local", "isotropic")
 INPUT_MODELS = ("known", "learned")
+_ONE = np.ones(1)
+_ONE.setflags(write=False)
 
 
 class SSFBeM(Learner):
@@ -40,23 +50,43 @@ class SSFBeM(Learner):
         Known input matrix ``B`` common to all rules (default ``[1, 0, ..., 0]^T``, as in the
         paper). Ignored (except for its column count) when ``input_model="learned"``.
     input_model : {"known", "learned"}
-        ``"known"``: regress ``x(k+1) - B u(k)`` on ``[1, x(k)]``; ``"learned"``: regress
-        ``x(k+1)`` on ``[1, x(k), u(k)]`` so each rule learns its own ``B^i``.
+        ``"known"``: regress ``x(k+1) - B u(k)`` on ``phi = [1, x(k)]``; ``"learned"``:
+        regress ``x(k+1)`` on ``phi = [1, x(k), u(k)]`` so each rule learns its own ``B^i``.
     coordinates : {"raw", "minmax"}
         Granulate raw states, or states min-max scaled to [0, 1] with ``bounds``.
     bounds : (n, 2) array or None
         Per-dimension [min, max] for ``coordinates="minmax"``.
-    rls_update : {"winner", "active"}
-        RLS updates only the winning (or new) rule ``i*`` -- the paper's text -- or every
-        active rule, weighted by its normalised activation ``mu^ir``.
+    estimate : {"winner", "blend"}
+        A-priori one-step estimate. ``"blend"`` is eq. (outest), ``sum_i mu^ir x^i(k+1)``;
+        ``"winner"`` is the local estimate of the rule ``i*`` the paper trains (the most
+        similar active rule). With no active rule both use the most similar rule.
+    rls_update : {"winner", "active", "global"}
+        Which rules recursive least squares updates: ``"winner"`` only ``i*`` (the paper's
+        text); ``"active"`` every active rule on its own error, weighted by ``mu^ir``
+        (local learning); ``"global"`` every active rule on the error of the blended
+        estimate eq. (outest), with regressor ``mu^ir phi`` (the rule-wise, block-diagonal
+        approximation of least squares on the blended model).
     init_model : {"inherit", "zero", "paper"}
         Local model of a new rule before its first RLS step: copy of the most similar rule's
         model; zero; or the paper's ``a0_psi = x_psi(k+1) / x_psi(k)`` with ``A = 0`` (with
         ``a0_psi = x_psi(k+1)`` where ``x_psi(k) = 0``, where the paper divides by zero).
+        The first rule starts from zero under ``"inherit"``.
+    init_covariance : {"inherit", "prior"}
+        Initial RLS covariance of a new rule: the most similar rule's covariance plus the
+        prior covariance (the neighbour's posterior, broadened; requires
+        ``init_model="inherit"``), or the prior covariance alone.
+    rls_prior : {"local", "isotropic"}
+        Shape of the prior covariance ``P0``. ``"isotropic"``: ``rls_covariance * I`` on
+        ``phi``. ``"local"``: ``rls_covariance * I`` on the new rule's own coordinates
+        ``[1, (x - x_c) / h, u - u_c]``, centred at its creation point ``(x_c, u_c)`` with
+        ``h = rho * scale`` the largest granule width in state units, i.e.
+        ``P0 = rls_covariance * M^T M`` with ``phi_local = M phi``.
     rls_covariance : float > 0
-        Initial RLS covariance ``P0 = rls_covariance * I`` of a new rule.
+        Scale of the prior covariance.
     forgetting : float in (0, 1]
-        RLS forgetting factor (1 = no forgetting).
+        RLS forgetting factor (1 = no forgetting). A rule's covariance is divided by the
+        factor only while its trace stays below the trace of its initial covariance, so a
+        rule that sees unexciting data (e.g. a regulated state) cannot wind up.
     """
 
     def __init__(
@@ -66,53 +96,68 @@ class SSFBeM(Learner):
         input_model: str = "known",
         coordinates: str = "raw",
         bounds: Any = None,
+        estimate: str = "winner",
         rls_update: str = "winner",
         init_model: str = "inherit",
-        rls_covariance: float = 1e3,
+        init_covariance: str = "inherit",
+        rls_prior: str = "local",
+        rls_covariance: float = 100.0,
         forgetting: float = 1.0,
     ) -> None:
         self.rho = check_range("rho", rho, 0.0, 1.0, low_open=True, high_open=True)
         self.input_model = check_choice("input_model", input_model, INPUT_MODELS)
         self.coordinates = check_choice("coordinates", coordinates, COORDINATES)
+        self.estimate = check_choice("estimate", estimate, ESTIMATES)
         self.rls_update = check_choice("rls_update", rls_update, RLS_UPDATES)
         self.init_model = check_choice("init_model", init_model, INIT_MODELS)
+        self.init_covariance = check_choice(
+            "init_covariance", init_covariance, INIT_COVARIANCES
+        )
+        if self.init_covariance == "inherit" and self.init_model != "inherit":
+            raise ValidationError(
+                f"init_covariance='inherit' needs init_model='inherit' (the covariance "
+                f"belongs to the inherited model), got init_model={init_model!r}; use "
+                f"init_covariance='prior'"
+            )
+        self.rls_prior = check_choice("rls_prior", rls_prior, RLS_PRIORS)
         self.rls_covariance = check_range("rls_covariance", rls_covariance, 0.0, low_open=True)
         self.forgetting = check_range("forgetting", forgetting, 0.0, 1.0, low_open=True)
         self.input_matrix = None if input_matrix is None else as_matrix(
             "input_matrix", input_matrix, (None, None)
         )
-        if self.coordinates == "minmax":
-            if bounds is None:
-                raise ValidationError(
-                    "bounds must be given as an (n, 2) array of [min, max] per state when "
-                    "coordinates='minmax'"
-                )
-            b = as_matrix("bounds", bounds, (None, 2))
-            if np.any(b[:, 1] <= b[:, 0]):
-                raise ValidationError(f"bounds must have max > min in every row, got {b.tolist()}")
-            self.bounds = b
-        else:
-            self.bounds = None if bounds is None else as_matrix("bounds", bounds, (None, 2))
-        self._reset()
-
-    # ------------------------------------------------------------------ state
-    def _reset(self) -> None:
+        if self.input_matrix is not None and 0 in self.input_matrix.shape:
+            raise ValidationError(
+                f"input_matrix must have at least one row and one column, got shape "
+                f"{self.input_matrix.shape}"
+            )
+        if self.coordinates == "minmax" and bounds is None:
+            raise ValidationError(
+                "bounds must be given as an (n, 2) array of [min, max] per state when "
+                "coordinates='minmax'"
+            )
+        self.bounds = None if bounds is None else as_matrix("bounds", bounds, (None, 2))
+        if self.bounds is not None and np.any(self.bounds[:, 1] <= self.bounds[:, 0]):
+            raise ValidationError(
+                f"bounds must have max > min in every row, got {self.bounds.tolist()}"
+            )
+        if (
+            self.bounds is not None
+            and self.input_matrix is not None
+            and self.bounds.shape[0] != self.input_matrix.shape[0]
+        ):
+            raise ValidationError(
+                f"bounds has {self.bounds.shape[0]} rows but input_matrix has "
+                f"{self.input_matrix.shape[0]}; both must have one row per state"
+            )
         self._n: int | None = None
         self._m: int | None = None
         self._c = 0
         self.n_created = 0
         self.n_samples = 0
 
+    # ------------------------------------------------------------------ state
     def _allocate(self, n: int, m: int) -> None:
-        if self.input_matrix is not None and self.input_matrix.shape[0] != n:
-            raise ValidationError(
-                f"input_matrix must have {n} rows (the state dimension), "
-                f"got shape {self.input_matrix.shape}"
-            )
-        if self.bounds is not None and self.bounds.shape[0] != n:
-            raise ValidationError(
-                f"bounds must have {n} rows (the state dimension), got shape {self.bounds.shape}"
-            )
+        """Fix the dimensions from the first sample (validated by :meth:`_check`)."""
         self._n, self._m = n, m
         if self.input_matrix is not None:
             self._B = self.input_matrix.copy()
@@ -124,35 +169,57 @@ class SSFBeM(Learner):
             self._scale = self.bounds[:, 1] - self.bounds[:, 0]
         else:
             self._offset, self._scale = np.zeros(n), np.ones(n)
-        p = 1 + n + (m if self.input_model == "learned" else 0)
-        self._p = p
+        self._p = 1 + n + (m if self.input_model == "learned" else 0)
         cap = 16
         self._lower = np.empty((cap, n))
         self._upper = np.empty((cap, n))
-        self._theta = np.empty((cap, p, n))  # x(k+1) ~ theta^T phi
-        self._P = np.empty((cap, p, p))
+        self._theta = np.empty((cap, self._p, n))  # x(k+1) - B u ~ theta^T phi
+        self._P = np.empty((cap, self._p, self._p))
+        self._trace0 = np.empty(cap)  # trace of each rule's initial covariance (windup cap)
         self._rev = np.empty(cap, dtype=np.int64)
 
     def _grow(self) -> None:
         cap = 2 * self._lower.shape[0]
-        for name in ("_lower", "_upper", "_theta", "_P", "_rev"):
+        for name in ("_lower", "_upper", "_theta", "_P", "_trace0", "_rev"):
             old = getattr(self, name)
             new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
             new[: self._c] = old[: self._c]
             setattr(self, name, new)
 
     # ------------------------------------------------------------ validation
-    def _check(self, x: Any, u: Any, x_next: Any = None, learning: bool = True):
+    @staticmethod
+    def _vector(name: str, value: Any, size: int | None) -> np.ndarray:
+        # fast path for the common case; as_vector gives the full checks and messages
+        if (
+            type(value) is np.ndarray
+            and value.dtype == np.float64
+            and value.shape == (size,)
+            and np.isfinite(value).all()
+        ):
+            return value
+        return as_vector(name, value, size)
+
+    def _check(self, x: Any, u: Any, x_next: Any = None):
+        """Validate one sample; raises before any state is touched."""
         n = self._n
-        x = as_vector("x", x, n)
-        u = as_vector("u", u, self._m)
-        if x_next is not None or learning:
-            x_next = as_vector("x_next", x_next, x.shape[0])
-        if n is None and self.input_matrix is not None and self.input_matrix.shape[1] != u.size:
-            raise ValidationError(
-                f"u must have length {self.input_matrix.shape[1]} (columns of input_matrix), "
-                f"got length {u.size}"
+        x = self._vector("x", x, n)
+        if n is None:
+            n_expected = (
+                self.input_matrix.shape[0] if self.input_matrix is not None
+                else self.bounds.shape[0] if self.bounds is not None else None
             )
+            if n_expected is not None and x.shape[0] != n_expected:
+                source = "input_matrix" if self.input_matrix is not None else "bounds"
+                raise ValidationError(
+                    f"x must have length {n_expected} (the rows of {source}), got length "
+                    f"{x.shape[0]}"
+                )
+            m = None if self.input_matrix is None else self.input_matrix.shape[1]
+        else:
+            m = self._m
+        u = self._vector("u", u, m)
+        if x_next is not None:
+            x_next = self._vector("x_next", x_next, x.shape[0])
         return x, u, x_next
 
     # --------------------------------------------------------------- helpers
@@ -164,9 +231,18 @@ class SSFBeM(Learner):
     def _target(self, u: np.ndarray, x_next: np.ndarray) -> np.ndarray:
         return x_next if self.input_model == "learned" else x_next - self._B @ u
 
-    def _activations(self, z: np.ndarray):
+    def _granulate(self, x: np.ndarray) -> np.ndarray:
+        return x if self.coordinates == "raw" else (x - self._offset) / self._scale
+
+    def _evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = self._c
-        return granules.activations(z, self._lower[:c], self._upper[:c], self.rho)
+        return granules.evaluate(z, self._lower[:c], self._upper[:c], self.rho)
+
+    @staticmethod
+    def _normalised(s: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """Normalised activations of the active rules, eq. (boundc)."""
+        mu = s[inside]
+        return mu / mu.sum()
 
     # ------------------------------------------------------------------- API
     @property
@@ -174,120 +250,163 @@ class SSFBeM(Learner):
         return self._c
 
     def predict_one(self, x: Any, u: Any) -> np.ndarray | None:
-        """A-priori one-step estimate, eq. (outest).
+        """A-priori one-step estimate ``x~(k+1)`` (``estimate``), eq. (outest).
 
         When no rule is active at ``x`` the most similar rule's model is used (the state lies
         in unexplored space, where the paper would create a rule with no model yet); None if
         the learner has no rule.
         """
+        x, u, _ = self._check(x, u)
         if self._c == 0:
-            as_vector("x", x)
-            as_vector("u", u)
             return None
-        x, u, _ = self._check(x, u, learning=False)
-        c = self._c
-        z = (x - self._offset) / self._scale
-        _, mu_r = self._activations(z)
+        s, inside = self._evaluate(self._granulate(x))
         phi = self._regressor(x, u)
-        theta = self._theta[:c]
-        if not mu_r.any():
-            i = int(np.argmax(granules.similarity(z, self._lower[:c], self._upper[:c])))
-            y = phi @ theta[i]
+        theta = self._theta[: self._c]
+        if inside.any() and self.estimate == "blend":
+            y = self._normalised(s, inside) @ (phi @ theta[inside])
         else:
-            idx = np.flatnonzero(mu_r)
-            y = mu_r[idx] @ np.einsum("p,ipn->in", phi, theta[idx])
+            y = phi @ theta[int(np.argmax(np.where(inside, s, -np.inf) if inside.any() else s))]
         return y if self.input_model == "learned" else y + self._B @ u
 
     def learn_one(self, x: Any, u: Any, x_next: Any) -> None:
         """Structural and parametric update from the transition ``(x(k), u(k), x(k+1))``.
 
-        1. Activations of ``x(k)``, eqs. (sss), (exp), (boundc).
+        1. Similarity and expansion regions of ``x(k)``, eqs. (sss), (exp).
         2. No active rule: create a point granule at ``x(k)`` and initialise its model
-           (``init_model``). Otherwise expand the support of the most similar expandable
-           granule ``i*`` to include ``x(k)`` and move its core to the midpoint.
-        3. RLS step on ``i*`` (or on every active rule, ``rls_update="active"``).
+           (``init_model``, ``init_covariance``, ``rls_prior``). Otherwise stretch the support
+           of the most similar expandable granule ``i*`` to include ``x(k)``; the core is the
+           midpoint of the support.
+        3. One RLS step (``rls_update``) on ``i*`` or on the active rules.
+
+        Invalid input raises :class:`~efuzzy.errors.ValidationError` and leaves the learner
+        unchanged.
         """
         x, u, x_next = self._check(x, u, x_next)
         if self._n is None:
             self._allocate(x.shape[0], u.shape[0])
-        z = (x - self._offset) / self._scale
+        z = self._granulate(x)
         phi = self._regressor(x, u)
         target = self._target(u, x_next)
-        c = self._c
-        mu, mu_r = self._activations(z) if c else (np.zeros(0), np.zeros(0))
-        if mu.any():
-            winner = int(np.argmax(np.where(mu > 0, mu, -np.inf)))
-            lo, hi = self._lower[winner], self._upper[winner]
-            np.minimum(lo, z, out=lo)
-            np.maximum(hi, z, out=hi)
-            if self.rls_update == "winner":
-                idx, w = np.array([winner]), np.ones(1)
-            else:
-                idx = np.flatnonzero(mu_r)
-                w = mu_r[idx]
+        if self._c:
+            s, inside = self._evaluate(z)
+            active = inside.any()
         else:
-            winner = self._create(z, x, u, x_next)
-            idx, w = np.array([winner]), np.ones(1)
-        self._rls(idx, w, phi, target)
+            s, inside, active = None, None, False
+        if active:
+            winner = int(np.argmax(np.where(inside, s, -np.inf)))
+            np.minimum(self._lower[winner], z, out=self._lower[winner])
+            np.maximum(self._upper[winner], z, out=self._upper[winner])
+            if self.rls_update == "winner":
+                self._rls(slice(winner, winner + 1), phi, target, _ONE, False)
+            else:
+                self._rls(
+                    np.flatnonzero(inside), phi, target, self._normalised(s, inside),
+                    self.rls_update == "global",
+                )
+        else:
+            new = self._create(z, x, u, target, s)
+            self._rls(slice(new, new + 1), phi, target, _ONE, False)
         self.n_samples += 1
 
-    def _create(self, z: np.ndarray, x: np.ndarray, u: np.ndarray, x_next: np.ndarray) -> int:
+    def _create(
+        self, z: np.ndarray, x: np.ndarray, u: np.ndarray, target: np.ndarray,
+        s: np.ndarray | None,
+    ) -> int:
+        """Append a point granule at ``z`` with its initial model and covariance."""
         c = self._c
         if c == self._lower.shape[0]:
             self._grow()
         self._lower[c] = z
         self._upper[c] = z
-        theta = self._theta[c]
-        if self.init_model == "inherit" and c > 0:
-            nearest = int(np.argmax(granules.similarity(z, self._lower[:c], self._upper[:c])))
-            theta[:] = self._theta[nearest]
+        prior = self._prior(x, u)
+        nearest = None if s is None else int(np.argmax(s))
+        if self.init_model == "inherit" and nearest is not None:
+            self._theta[c] = self._theta[nearest]
         else:
-            theta[:] = 0.0
+            self._theta[c] = 0.0
             if self.init_model == "paper":
-                target = self._target(u, x_next)
                 safe = np.where(x != 0.0, x, 1.0)
-                theta[0] = np.where(x != 0.0, target / safe, target)
-        self._P[c] = self.rls_covariance * np.eye(self._p)
+                self._theta[c, 0] = np.where(x != 0.0, target / safe, target)
+        if self.init_covariance == "inherit" and nearest is not None:
+            self._P[c] = self._P[nearest] + prior
+        else:
+            self._P[c] = prior
+        self._trace0[c] = np.trace(self._P[c])
         self._rev[c] = 0
         self._c = c + 1
         self.n_created += 1
         return c
 
-    def _rls(self, idx: np.ndarray, w: np.ndarray, phi: np.ndarray, target: np.ndarray) -> None:
-        """Weighted recursive least squares with forgetting, Joseph-stabilised.
+    def _prior(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Prior covariance ``P0`` of a rule created at ``(x, u)`` (``rls_prior``)."""
+        p, n = self._p, self._n
+        if self.rls_prior == "isotropic":
+            return self.rls_covariance * np.eye(p)
+        # phi_local = M phi = [1, (x - x_c)/h, u - u_c]; P0 = delta M^T M
+        centre = np.concatenate((x, u))[: p - 1]
+        inv_h = np.ones(p - 1)
+        inv_h[:n] = 1.0 / (self.rho * self._scale)
+        M = np.diag(np.concatenate(([1.0], inv_h)))
+        M[1:, 0] = -centre * inv_h
+        return self.rls_covariance * (M.T @ M)
 
-        For each selected rule: ``g = P phi / (lam / w + phi^T P phi)``,
-        ``theta += g (y - theta^T phi)^T`` and
-        ``P = [(I - g phi^T) P (I - g phi^T)^T + (lam / w) g g^T] / lam``, which keeps ``P``
-        symmetric positive definite in floating point.
+    def _rls(
+        self, idx: slice | np.ndarray, phi: np.ndarray, target: np.ndarray, w: np.ndarray,
+        shared: bool,
+    ) -> None:
+        """One recursive least-squares step on the rules ``idx``, Joseph-stabilised.
+
+        Each selected rule sees the measurement ``y = h^T theta + noise`` with innovation
+        variance ``d``: for local learning (``shared=False``) ``h = phi``, ``d = lam / w +
+        phi^T P phi`` and its own error ``y - theta^T phi``; for global learning
+        (``shared=True``) ``h = w phi``, a common ``d = lam + sum_j w_j^2 phi^T P_j phi`` and
+        the common error of the blended estimate ``y - sum_j w_j theta_j^T phi``. With gain
+        ``g = P h / d``: ``theta += g e^T`` and the Joseph form
+        ``P = [(I - g h^T) P (I - g h^T)^T + (d - h^T P h) g g^T] / lam`` -- a congruence
+        plus a positive semidefinite term, so ``P`` stays symmetric positive definite in
+        floating point. The congruence is evaluated as two rank-one corrections,
+        ``GP = P - g (P h)^T`` then ``GP - (GP h) g^T``.
         """
         lam = self.forgetting
         P = self._P[idx]  # (r, p, p)
         theta = self._theta[idx]  # (r, p, n)
+        pred = phi @ theta  # (r, n) local estimates theta_i^T phi
         Pphi = P @ phi  # (r, p)
-        r = lam / w  # (r,)
-        denom = r + Pphi @ phi
-        g = Pphi / denom[:, None]
-        err = target[None, :] - np.einsum("p,rpn->rn", phi, theta)
-        theta += g[:, :, None] * err[:, None, :]
-        I_gphi = np.eye(self._p)[None] - g[:, :, None] * phi[None, None, :]
-        P = I_gphi @ P @ I_gphi.transpose(0, 2, 1) + r[:, None, None] * (
-            g[:, :, None] * g[:, None, :]
-        )
-        P /= lam
+        quad = Pphi @ phi  # (r,) phi^T P phi
+        if shared:
+            Ph = Pphi * w[:, None]
+            hPh = w * w * quad
+            d = lam + hPh.sum()
+            g = Ph / d
+            err = target - w @ pred
+            theta += g[:, :, None] * err
+            GP = P - g[:, :, None] * Ph[:, None, :]
+            GPh = (GP @ phi) * w[:, None]
+        else:
+            Ph, hPh = Pphi, quad
+            d = lam / w + quad
+            g = Pphi / d[:, None]
+            theta += g[:, :, None] * (target - pred)[:, None, :]
+            GP = P - g[:, :, None] * Ph[:, None, :]
+            GPh = GP @ phi
+        P = GP - GPh[:, :, None] * g[:, None, :]
+        P += np.reshape(d - hPh, (-1, 1, 1)) * (g[:, :, None] * g[:, None, :])
+        if lam < 1.0:
+            trace = np.trace(P, axis1=1, axis2=2)
+            P /= np.where(trace <= lam * self._trace0[idx], lam, 1.0)[:, None, None]
         self._P[idx] = 0.5 * (P + P.transpose(0, 2, 1))
         self._theta[idx] = theta
         self._rev[idx] += 1
 
     def rule_base(self) -> RuleBase:
         """Read-only snapshot: granules, ``(a0, A, B)`` per rule and model revisions."""
-        n = self._n or 0
-        m = self._m or (self.input_matrix.shape[1] if self.input_matrix is not None else 1)
-        c = self._c
         if self._n is None:
+            n = 0 if self.input_matrix is None else self.input_matrix.shape[0]
+            m = 1 if self.input_matrix is None else self.input_matrix.shape[1]
             empty = np.zeros((0, n))
             return RuleBase(empty, empty, empty, np.zeros((0, n, n)), np.zeros((0, n, m)),
                             np.zeros(0, np.int64), self.rho, np.zeros(n), np.ones(n))
+        n, m, c = self._n, self._m, self._c
         theta = self._theta[:c]
         a0 = theta[:, 0, :]
         A = theta[:, 1 : 1 + n, :].transpose(0, 2, 1)
@@ -307,7 +426,10 @@ class SSFBeM(Learner):
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
         yield {}
-        yield {"rho": 0.1, "rls_update": "active", "init_model": "zero"}
-        yield {"rho": 0.5, "init_model": "paper", "forgetting": 0.98}
-        yield {"rho": 0.2, "input_model": "learned"}
+        yield {"rho": 0.1, "estimate": "blend", "rls_update": "global"}
+        yield {"rho": 0.2, "rls_update": "active", "init_model": "zero",
+               "init_covariance": "prior", "rls_prior": "isotropic", "rls_covariance": 1e3}
+        yield {"rho": 0.5, "init_model": "paper", "init_covariance": "prior",
+               "forgetting": 0.98}
+        yield {"rho": 0.2, "input_model": "learned", "estimate": "blend"}
         yield {"rho": 0.3, "coordinates": "minmax", "bounds": [[-1.5, 1.5], [-0.5, 0.5]]}

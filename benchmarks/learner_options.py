@@ -1,0 +1,143 @@
+"""Table 1 of the paper for every option of the SS-FBeM learner (and its speed).
+
+Henon map (alpha 1.4, beta 0.3, x0 = [1, 0], u = 0), k_f = 500, a-priori one-step prediction:
+at each k = 1..500 the learner predicts x~(k+1) from x(k) before it learns the transition
+(x(k), u(k), x(k+1)); it learns from k = 0. ``rmse`` is eq. (rmsee), the mean Euclidean
+one-step error. A configuration PASSes when its rule count is within 15 % of the paper's and
+its rmse at or below the paper's at every rho.
+
+    python benchmarks/learner_options.py            # the option grid (a few seconds)
+    python benchmarks/learner_options.py --speed    # learn_one samples/s at ~60 rules, 2-D
+
+The ``x0`` columns repeat the default configuration from other initial states on the same
+attractor (no paper reference there): a check that the defaults are not fitted to one orbit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from efuzzy.learners.ssfbem import SSFBeM
+from efuzzy.metrics import rmse
+from efuzzy.plants.henon import Henon
+
+RHOS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+PAPER_RULES = (60, 32, 20, 16, 10, 9, 7, 5)
+PAPER_RMSE = (0.0305, 0.0317, 0.0359, 0.0442, 0.0445, 0.0478, 0.0487, 0.0573)
+#: Range of the uncontrolled orbit given in the paper (section 4.3), used as min-max bounds.
+PAPER_BOUNDS = [[-1.2836, 1.2727], [-0.3851, 0.3818]]
+
+#: Measured configurations: name -> parameters (defaults for everything not given).
+V0 = {"estimate": "blend", "init_covariance": "prior", "rls_prior": "isotropic",
+      "rls_covariance": 1e3}
+CONFIGS: dict[str, dict] = {
+    "default": {},
+    # the estimate and which rules RLS trains
+    "estimate=blend": {"estimate": "blend"},
+    "estimate=blend rls=global": {"estimate": "blend", "rls_update": "global"},
+    "estimate=blend rls=active": {"estimate": "blend", "rls_update": "active"},
+    "rls=global": {"rls_update": "global"},
+    "rls=active": {"rls_update": "active"},
+    # the initial model and covariance of a new rule
+    "init_covariance=prior": {"init_covariance": "prior"},
+    "rls_prior=isotropic": {"rls_prior": "isotropic"},
+    "rls_prior=isotropic init_cov=prior": {"rls_prior": "isotropic",
+                                           "init_covariance": "prior"},
+    "init_model=zero": {"init_model": "zero", "init_covariance": "prior"},
+    "init_model=paper": {"init_model": "paper", "init_covariance": "prior"},
+    **{f"rls_covariance={d:g}": {"rls_covariance": d} for d in (10, 30, 300, 1e3, 1e4)},
+    **{f"forgetting={f:g}": {"forgetting": f} for f in (0.99, 0.95)},
+    "coordinates=minmax": {"coordinates": "minmax", "bounds": PAPER_BOUNDS},
+    # the first version (lead's measurement) and its variants
+    "v0 (blend, isotropic 1e3, no cov. inheritance)": V0,
+    "v0 rls=active": {**V0, "rls_update": "active"},
+    "v0 rls_covariance=1e6": {**V0, "rls_covariance": 1e6},
+    "v0 init_model=zero": {**V0, "init_model": "zero"},
+    "v0 init_model=paper": {**V0, "init_model": "paper"},
+    "v0 coordinates=minmax": {**V0, "coordinates": "minmax", "bounds": PAPER_BOUNDS},
+}
+OTHER_X0 = ((0.0, 0.0), (0.5, 0.2), (-1.0, 0.3))
+
+
+def henon_orbit(x0=(1.0, 0.0), steps: int = 501) -> np.ndarray:
+    """x(0) .. x(steps) of the unforced Henon map, eq. (hen1)."""
+    plant = Henon(x0=x0)
+    xs = [plant.x0]
+    for k in range(steps):
+        xs.append(plant.step(k, xs[-1], np.zeros(1)))
+    return np.array(xs)
+
+
+def one_step(learner: SSFBeM, orbit: np.ndarray, k_f: int = 500) -> tuple[int, float]:
+    """Rule count after learning k = 0..k_f and eq. (rmsee) of the a-priori estimates."""
+    u = np.zeros(1)
+    estimates = []
+    for k in range(k_f + 1):
+        if k >= 1:
+            estimates.append(learner.predict_one(orbit[k], u))
+        learner.learn_one(orbit[k], u, orbit[k + 1])
+    return learner.n_rules, rmse(orbit[2 : k_f + 2], np.array(estimates))
+
+
+def table1(params: dict, orbit: np.ndarray) -> tuple[list[int], list[float]]:
+    results = [one_step(SSFBeM(rho=rho, **params), orbit) for rho in RHOS]
+    return [r for r, _ in results], [e for _, e in results]
+
+
+def passes(rules, errors) -> bool:
+    return all(
+        abs(r - pr) <= 0.15 * pr and e <= pe
+        for r, e, pr, pe in zip(rules, errors, PAPER_RULES, PAPER_RMSE, strict=True)
+    )
+
+
+def grid() -> None:
+    orbit = henon_orbit()
+    head = " | ".join(f"{rho:g}" for rho in RHOS)
+    print(f"| configuration | {head} | pass |")
+    print("|---|" + "---|" * len(RHOS) + "---|")
+    print(f"| paper rules | {' | '.join(map(str, PAPER_RULES))} | |")
+    print(f"| paper rmse | {' | '.join(f'{e:.4f}' for e in PAPER_RMSE)} | |")
+    seen_rules = {}
+    for name, params in CONFIGS.items():
+        rules, errors = table1(params, orbit)
+        coords = params.get("coordinates", "raw")
+        if coords not in seen_rules:
+            seen_rules[coords] = rules
+            print(f"| rules ({coords}) | {' | '.join(map(str, rules))} | |")
+        cells = " | ".join(f"{e:.4f}" for e in errors)
+        print(f"| {name} | {cells} | {'PASS' if passes(rules, errors) else 'fail'} |")
+    for x0 in OTHER_X0:
+        rules, errors = table1({}, henon_orbit(x0))
+        cells = " | ".join(f"{e:.4f} ({r})" for r, e in zip(rules, errors, strict=True))
+        print(f"| default, x0={list(x0)}: rmse (rules) | {cells} | |")
+
+
+def speed(n_samples: int = 20_000) -> None:
+    """learn_one throughput on the Henon attractor after ~60 rules have formed (rho=0.1)."""
+    orbit = henon_orbit(steps=400 + n_samples + 1)
+    u = np.zeros(1)
+    print("| configuration | rules at start | rules at end | learn_one samples/s |")
+    print("|---|---|---|---|")
+    for name in ("default", "estimate=blend rls=global", "rls=active", "forgetting=0.99"):
+        learner = SSFBeM(rho=0.1, **CONFIGS[name])
+        for k in range(400):
+            learner.learn_one(orbit[k], u, orbit[k + 1])
+        start_rules = learner.n_rules
+        t0 = time.perf_counter()
+        for k in range(400, 400 + n_samples):
+            learner.learn_one(orbit[k], u, orbit[k + 1])
+        rate = n_samples / (time.perf_counter() - t0)
+        print(f"| {name} | {start_rules} | {learner.n_rules} | {rate:,.0f} |")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speed", action="store_true", help="measure learn_one throughput")
+    args = parser.parse_args()
+    with threadpool_limits(1):
+        speed() if args.speed else grid()
