@@ -26,8 +26,8 @@ from ..plant import Plant
 
 __all__ = ["Schedule", "TimeVaryingHenon"]
 
-#: A constant, or ``[k, value]`` breakpoints (linear in between; a repeated ``k`` is a switch).
 Schedule = float | Sequence[Sequence[float]]
+"""A constant, or ``[k, value]`` breakpoints (linear in between; a repeated ``k`` is a switch)."""
 
 
 class _Breakpoints:
