@@ -34,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="auto (default), serial, process, dask-local or dask://HOST:PORT")
     run.add_argument("--workers", type=int, default=None,
                      help="processes or Dask workers (default: the usable cores)")
-    run.add_argument("--quiet", action="store_true", help="print no progress")
+    run.add_argument("-q", "--quiet", action="store_true", help="print no progress")
     report = sub.add_parser("report", help="rebuild summary.md and figures from a store")
     report.add_argument("out", help="output directory of an earlier `efuzzy run`")
     sub.add_parser("plugins", help="list every registered plug-in and experiment kind")

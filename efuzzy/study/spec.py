@@ -172,6 +172,9 @@ class Study:
             figures=list(figures), source=source, data=copy.deepcopy(dict(data)),
         )
         study._runs = study._expand()
+        problems = study._check_columns()
+        if problems:
+            raise ConfigError(_format(source, problems))
         return study
 
     # ----------------------------------------------------------------- expand
@@ -186,6 +189,29 @@ class Study:
         for run in self._runs:
             seen.update(dict.fromkeys(run.columns))
         return list(seen)
+
+    def _check_columns(self) -> list[str]:
+        """Reference, pivot and figure entries must name configuration columns."""
+        valid = [*self.config_columns, "seed"]
+
+        def bad(where: str, names: Any) -> list[str]:
+            names = [names] if isinstance(names, str) else list(names or [])
+            wrong = [n for n in names if n not in valid]
+            hint = _hint(wrong[0], valid) if wrong else ""
+            return [f"{where} column(s) {wrong}{hint} are not configuration columns; valid: "
+                    f"{', '.join(valid)}"] if wrong else []
+
+        problems = bad("[reference]: 'on'", self.reference["on"]) if self.reference else []
+        for i, pivot in enumerate(self.pivots):
+            where = f"[[report.pivot]] #{i + 1}:"
+            problems += bad(f"{where} 'index'", pivot["index"])
+            problems += bad(f"{where} 'columns'", pivot.get("columns"))
+        for i, fig in enumerate(self.figures):
+            where = f"[[figures]] #{i + 1}:"
+            problems += bad(f"{where} 'where'", fig.get("where", {}))
+            problems += bad(f"{where} 'by'", fig.get("by"))
+            problems += bad(f"{where} 'hue'", fig.get("hue"))
+        return problems
 
     def _expand(self) -> list[Run]:
         configs: list[dict] = []

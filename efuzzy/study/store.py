@@ -104,7 +104,11 @@ class Store:
         order = list(dict.fromkeys(c for f in frames for c in f.columns))
         # all-null cells (a failed run's metrics, an ok run's error) must not decide dtypes
         frames = [f.dropna(axis=1, how="all") for f in frames]
-        return pd.concat(frames, ignore_index=True).reindex(columns=order)
+        df = pd.concat(frames, ignore_index=True).reindex(columns=order)
+        for col in ("error", "traceback"):  # text columns, even when no run failed
+            if col in df:
+                df[col] = df[col].astype(object).where(df[col].notna(), None).astype("str")
+        return df
 
     def completed(self) -> set[str]:
         """Keys whose run finished successfully (resume skips these)."""
