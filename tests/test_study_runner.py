@@ -210,3 +210,13 @@ def test_sigkill_in_the_middle_then_resume_loses_and_duplicates_nothing(tmp_path
     assert (df["status"] == "ok").all()
     assert len(Store(out).keys()) == 20 and not list((out / "store").glob(".tmp-*"))
     assert Path(out / "summary.md").exists()
+
+
+def test_an_existing_dask_scheduler_by_address(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  protocol="tcp", dashboard_address=None) as cluster:
+        address = cluster.scheduler_address.removeprefix("tcp://")
+        df = _table(_run(PREDICTION, tmp_path / "remote", executor=f"dask://{address}"))
+    serial = _table(_run(PREDICTION, tmp_path / "serial", executor="serial"))
+    pd.testing.assert_frame_equal(serial, df)

@@ -294,9 +294,11 @@ def write_outputs(study, store):
         if spec.get("plot", True) and isinstance(index, str):
             values = spec["values"] if isinstance(spec["values"], list) else [spec["values"]]
             for value in values:
+                title = spec.get("title", "")
+                title = f"{title}: {value}" if title and len(values) > 1 else title
                 _draw(f"pivot{i + 1}-{value}.png",
-                      lambda v=value, x=index, s=spec: _fig_metric(
-                          data, x, v, s.get("columns"), title=s.get("title", "")),
+                      lambda v=value, x=index, s=spec, t=title: _fig_metric(
+                          data, x, v, s.get("columns"), title=t),
                       out, files, notes)
     text = summary(study, results, notes)
     (out / "summary.md").write_text(text)

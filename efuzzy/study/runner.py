@@ -9,7 +9,8 @@ Executors (``executor=`` / ``--executor``):
   first pays one-off imports), else the process pool for the rest: a pool's start-up costs
   more than a small study;
 * ``"dask-local"`` -- a ``distributed.LocalCluster`` of ``workers`` single-threaded workers;
-* ``"dask://HOST:PORT"`` -- an existing Dask scheduler;
+* ``"dask://HOST:PORT"`` -- an existing Dask scheduler (``tcp://`` unless the address names
+  its protocol, e.g. ``dask://tls://HOST:PORT``);
 * any ``concurrent.futures.Executor`` instance (Python API).
 
 Dask runs go through ``Client.get_executor(pure=False)`` (Dask would otherwise deduplicate
@@ -125,7 +126,9 @@ def open_executor(name: str, workers: int | None = None) -> Iterator[Executor]:
             client = stack.enter_context(Client(cluster))
         else:
             stack = contextlib.ExitStack()
-            client = stack.enter_context(Client("tcp://" + name[len("dask://"):]))
+            address = name[len("dask://"):]
+            address = address if "://" in address else "tcp://" + address
+            client = stack.enter_context(Client(address))
         with stack:
             yield client.get_executor(pure=False)
     else:

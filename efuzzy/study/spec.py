@@ -441,8 +441,12 @@ def _check_figures(figures: Any) -> list[str]:
 
 
 def _check_instances(configs: list[dict]) -> list[str]:
-    """Instantiate every distinct plug-in configuration through :func:`efuzzy.make`."""
-    problems: dict[str, None] = {}
+    """Instantiate every distinct plug-in configuration through :func:`efuzzy.make`.
+
+    One problem per distinct error, naming the first configuration that raised it and how
+    many did.
+    """
+    failures: dict[tuple[str, str], list[dict]] = {}
     done: set[str] = set()
     for config in configs:
         for group, entry in config["plugins"].items():
@@ -451,15 +455,20 @@ def _check_instances(configs: list[dict]) -> list[str]:
                 continue
             done.add(text)
             if entry["name"] is None:
-                problems[f"[{group}]: no plug-in name given (set name = ... or a grid axis "
-                         f"'{group}.name')"] = None
+                failures.setdefault((group, "no plug-in name given (set name = ... or a grid "
+                                     f"axis '{group}.name')"), []).append(entry)
                 continue
             try:
                 make(group, entry["name"], **entry["params"])
             except (EfuzzyError, TypeError, ValueError) as exc:
-                problems[f"[{group}] {entry['name']!r} with params {entry['params']}: "
-                         f"{exc}"] = None
-    return list(problems)
+                failures.setdefault((group, str(exc)), []).append(entry)
+    problems = []
+    for (group, message), entries in failures.items():
+        first = entries[0]
+        more = f" (and {len(entries) - 1} more configurations)" if len(entries) > 1 else ""
+        problems.append(f"[{group}] {first['name']!r} with params {first['params']}{more}: "
+                        f"{message}")
+    return problems
 
 
 # ----------------------------------------------------------------- expansion
