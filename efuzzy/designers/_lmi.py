@@ -1,0 +1,233 @@
+"""The pipeline shared by the LMI designers: formulate, solve, certify, then gains.
+
+A subclass states its LMIs (:meth:`LMIDesigner._template`, :meth:`LMIDesigner._thetas`) and
+how a certified point becomes gains and which closed-loop facts it claims
+(:meth:`LMIDesigner._gains`). The base class does the rest, identically for all:
+
+1. :meth:`~LMIDesigner.formulate` -- validated local models (:mod:`._models`) -> an
+   :class:`~efuzzy.lmi.LMIProblem` from a template built once per shape;
+2. ``solver.solve(problem)`` (default ``clarabel-direct``);
+3. :func:`efuzzy.lmi.certificate.check` -- eigenvalues of every block at the returned ``y``;
+4. gains, then a second, direct check of what they are claimed to do: every claimed
+   Lyapunov decrease ``G^T P_next G < P_now`` and the Schur stability of every
+   ``A^i + B^i K^i`` released.
+
+Only a design that passes 3 and 4 carries gains.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import abstractmethod
+from typing import Any
+
+import numpy as np
+
+from .. import registry
+from .._validation import check_choice, check_range
+from ..designer import Designer
+from ..errors import ValidationError
+from ..lmi import LMIProblem, TemplateProblem
+from ..lmi.certificate import check, lyapunov_decrease, spectral_radius
+from ..solver import Solver
+from ..types import Design, RuleBase, Status
+from ._models import AFFINE_MODES, LocalModels, local_models
+
+__all__ = ["LMIDesigner", "INPUT_MODES", "DEFAULT_SOLVER"]
+
+INPUT_MODES = ("linear", "total")
+DEFAULT_SOLVER = "clarabel-direct"
+
+
+def _rules_tuple(rules: Any) -> tuple[int, ...]:
+    try:
+        return tuple(int(r) for r in np.ravel(rules))
+    except (TypeError, ValueError):
+        return ()
+
+
+class LMIDesigner(Designer):
+    """Base of the LMI designers (see the module docstring for the pipeline).
+
+    Parameters shared by every LMI designer
+    ---------------------------------------
+    zeta : float > 0 or None
+        Input bound of eq. (LMIxxxx); None leaves the input LMIs out (the design then
+        records ``input_bound=False``).
+    input_mode : {"linear", "total"}
+        ``"linear"`` (the paper): bound ``||K^i x(k)|| <= zeta``; ``"total"``: bound the
+        whole local input ``||K^i x(k) + u0^i|| <= zeta`` by designing with
+        ``zeta - ||u0^i||``.
+    affine : {"offset", "augmented", "none"}
+        How the affine term ``a0^i`` is handled (:mod:`efuzzy.designers._models`).
+    margin : float >= 0
+        Strictness: every LMI block must satisfy ``F(y) >= margin I`` by its eigenvalues
+        (solvers are asked for ``10 margin``).
+    """
+
+    needs_solver = True
+
+    def __init__(
+        self,
+        zeta: float | None = 1.5,
+        input_mode: str = "linear",
+        affine: str = "offset",
+        margin: float = 1e-6,
+    ) -> None:
+        self.zeta = None if zeta is None else check_range("zeta", zeta, 0.0, low_open=True)
+        self.input_mode = check_choice("input_mode", input_mode, INPUT_MODES)
+        self.affine = check_choice("affine", affine, AFFINE_MODES)
+        self.margin = check_range("margin", margin, 0.0, 1.0)
+        self._templates: dict[tuple, TemplateProblem] = {}
+        self._solvers: dict[str, Solver] = {}
+
+    # ------------------------------------------------------------ subclass API
+    @abstractmethod
+    def _build_template(self, n: int, m: int, c: int) -> TemplateProblem:
+        """The problem shape for ``c`` rules, ``n`` design states and ``m`` inputs."""
+
+    def _data(self, models: LocalModels, zeta2: np.ndarray) -> dict[str, np.ndarray]:
+        """The template's global data arrays (see :meth:`_data_layout`)."""
+        data = {"A": models.A, "B": models.B, "x": models.x[:, None]}
+        if self.zeta is not None:
+            data["z2"] = zeta2[:, None, None]
+        return data
+
+    def _data_layout(self, n: int, m: int, c: int) -> list[tuple[str, tuple[int, ...]]]:
+        """Global data of every LMI designer: ``A, B`` per rule, ``x``, ``zeta^2`` per rule."""
+        layout = [("A", (c, n, n)), ("B", (c, n, m)), ("x", (n, 1))]
+        if self.zeta is not None:
+            layout.append(("z2", (c, 1, 1)))
+        return layout
+
+    @abstractmethod
+    def _gains(
+        self, problem: LMIProblem, y: np.ndarray, models: LocalModels
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        """Gains ``(c, m, nd)``, claims ``{"G", "P_now", "P_next"}`` and Lyapunov ``P``."""
+
+    def _models(self, rule_base: RuleBase, x: Any, rules: Any) -> LocalModels:
+        """The rules the LMIs are written for (``CommonP(scope="all")`` widens them)."""
+        return local_models(rule_base, x, rules, self.affine)
+
+    # ------------------------------------------------------------- pipeline
+    def _template(self, n: int, m: int, c: int) -> TemplateProblem:
+        key = (n, m, c)
+        tp = self._templates.get(key)
+        if tp is None:
+            tp = self._templates[key] = self._build_template(n, m, c)
+        return tp
+
+    def _zeta_linear(self, models: LocalModels) -> np.ndarray:
+        """Bound on the linear part of each rule's input: ``zeta`` or ``zeta - ||u0^i||``."""
+        c = models.n_rules
+        if self.zeta is None:
+            return np.full(c, np.inf)
+        if self.input_mode == "total" and not models.augmented:
+            return self.zeta - np.linalg.norm(models.u0, axis=1)
+        return np.full(c, self.zeta)
+
+    def formulate(self, rule_base: RuleBase, x: np.ndarray, rules: np.ndarray) -> LMIProblem:
+        """The LMI problem for ``rules`` of ``rule_base`` at state ``x``.
+
+        Raises
+        ------
+        ValidationError
+            If the rules or their models cannot be designed for (see
+            :func:`efuzzy.designers._models.local_models`).
+        """
+        models = self._models(rule_base, x, rules)
+        zeta_lin = self._zeta_linear(models)
+        zeta2 = np.where(zeta_lin > 0, zeta_lin, 0.0) ** 2
+        tp = self._template(models.n_design, models.n_inputs, models.n_rules)
+        return tp.problem(
+            self._data(models, zeta2), margin=self.margin,
+            meta={"models": models, "zeta_linear": zeta_lin},
+        )
+
+    def _solver(self, solver: Solver | str | None) -> Solver:
+        if isinstance(solver, Solver):
+            return solver
+        name = DEFAULT_SOLVER if solver is None else solver
+        if not isinstance(name, str):
+            raise ValidationError(
+                f"solver must be a Solver instance, a registry name or None, got {solver!r}"
+            )
+        inst = self._solvers.get(name)
+        if inst is None:
+            inst = self._solvers[name] = registry.make("solver", name)
+        return inst
+
+    def design(
+        self,
+        rule_base: RuleBase,
+        x: np.ndarray,
+        rules: np.ndarray,
+        solver: Solver | str | None = None,
+    ) -> Design:
+        """Design certified gains for ``rules`` at ``x`` (see the module docstring).
+
+        Never raises for bad data: no rule, a non-finite or badly scaled model, an infeasible
+        or uncertifiable LMI all return a :class:`~efuzzy.types.Design` without gains and
+        with the reason in ``message``.
+        """
+        t0 = time.perf_counter()
+        backend = self._solver(solver)
+        try:
+            problem = self.formulate(rule_base, x, rules)
+        except ValidationError as exc:
+            return Design(_rules_tuple(rules), Status.ERROR, False, message=str(exc))
+        models: LocalModels = problem.meta["models"]
+        zeta_lin = problem.meta["zeta_linear"]
+        common = {"rules": models.rules}
+        if (zeta_lin <= 0).any():
+            bad = [models.rules[i] for i in np.flatnonzero(zeta_lin <= 0)]
+            return Design(
+                **common, status=Status.INFEASIBLE, certified=False,
+                message=(
+                    f"zeta={self.zeta} cannot bound the total input of rule(s) {bad}: "
+                    f"||u0|| >= zeta (input_mode='total')"
+                ),
+            )
+        sol = backend.solve(problem)
+        common.update(solve_time=sol.solve_time, solver=sol.solver)
+        if not sol.status.has_solution:
+            return Design(
+                **common, status=sol.status, certified=False,
+                message=f"{sol.solver}: {sol.status.value} ({sol.native_status})"
+                + (f": {sol.message}" if sol.message else ""),
+            )
+        cert = check(problem, sol.y)
+        if not cert.ok:
+            return Design(
+                **common, status=sol.status, certified=False, margin=cert.worst,
+                message=f"{sol.solver}: certificate rejected the solution: {cert.message}",
+            )
+        k_design, claims, lyap = self._gains(problem, sol.y, models)
+        closed = models.A + models.B @ k_design
+        schur = float(1.0 - spectral_radius(closed).max())
+        decrease = float(lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"]).min())
+        extras = {
+            "claims": claims, "P": lyap, "y": sol.y, "schur_margin": schur,
+            "lyapunov_margin": decrease, "residual": models.residual, "zeta_linear": zeta_lin,
+            "iterations": sol.iterations,
+        }
+        if not (schur > 0.0 and decrease > 0.0):
+            return Design(
+                **common, status=sol.status, certified=False, margin=cert.worst,
+                message=(
+                    "gain check failed after a certified LMI solution (numerically "
+                    f"ill-conditioned X?): Schur margin {schur:.3e}, "
+                    f"Lyapunov decrease {decrease:.3e}"
+                ),
+                extras=extras,
+            )
+        if models.augmented:
+            u0, k = k_design[:, :, 0], k_design[:, :, 1:]
+        else:
+            u0, k = models.u0, k_design
+        extras["design_time"] = time.perf_counter() - t0
+        return Design(
+            **common, status=sol.status, certified=True, K=k, u0=u0, margin=cert.worst,
+            input_bound=self.zeta is not None, extras=extras,
+        )
