@@ -65,11 +65,7 @@ def predict_stream(
     PredictionResult
     """
     steps = check_int("steps", steps, 1)
-    # as_plant imports python-control (half a second) only for what is not yet a Plant
-    plant = plant if isinstance(plant, Plant) else (
-        make("plant", plant) if isinstance(plant, str) else as_plant(plant))
-    if not isinstance(plant, Plant):
-        raise ValidationError(f"plant must be an efuzzy Plant, got {type(plant).__name__}")
+    plant = as_plant(plant)
     learner = make("learner", learner)
     if not isinstance(learner, Learner):
         raise ValidationError(f"learner must be an efuzzy Learner, got {type(learner).__name__}")

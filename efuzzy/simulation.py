@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +17,7 @@ from .errors import ValidationError
 from .loop import ClosedLoop
 from .plants.adapters import as_plant
 from .registry import make
+from .study.experiments import build, experiment
 
 __all__ = ["simulate", "SimulationResult"]
 
@@ -166,3 +168,32 @@ def simulate(
         traj, plant.n_states, plant.n_inputs, window[0], window[1], loop.setpoint, bands
     )
     return SimulationResult(traj, metrics, loop)
+
+
+@experiment(
+    plugins=("plant", "learner"),
+    optional=("designer", "solver"),
+    params={
+        "steps": 600, "control": [500, 600], "fallback": "relax", "bands": None,
+        "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
+        "history": False,
+    },
+)
+def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """Study experiment ``"closed-loop"``: Table 2's metrics for one configuration.
+
+    The noise generator is seeded with ``seed``. With ``history = true`` the trajectory is
+    returned as an artifact (Figures 5-6 are drawn from it).
+    """
+    p = config["params"]
+    res = simulate(
+        build(config, "plant"), build(config, "learner"), build(config, "designer"),
+        build(config, "solver"), steps=p["steps"],
+        control=None if p["control"] is None else tuple(p["control"]), x0=p["x0"],
+        fallback=p["fallback"], setpoint=p["setpoint"], bands=p["bands"],
+        measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
+    )
+    out: dict[str, Any] = dict(res.metrics)
+    if p["history"]:
+        out["trajectory"] = res.trajectory
+    return out

@@ -67,11 +67,13 @@ class IOSystemPlant(Plant):
 
 def as_plant(obj: Any, **params: Any) -> Plant:
     """Coerce a registry name, class, plant instance or python-control system to a plant."""
-    import control
-
-    if isinstance(obj, (control.NonlinearIOSystem, control.StateSpace)):
-        return IOSystemPlant(obj, **params)
     from ..registry import make
+
+    if not isinstance(obj, (str, type, Plant)):
+        import control
+
+        if isinstance(obj, (control.NonlinearIOSystem, control.StateSpace)):
+            return IOSystemPlant(obj, **params)
 
     plant = make("plant", obj, **params)
     if not isinstance(plant, Plant):

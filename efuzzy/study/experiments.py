@@ -45,6 +45,7 @@ __all__ = ["EXPERIMENTS", "ExperimentSpec", "experiment", "resolve", "build", "n
 #: :func:`experiment`.
 EXPERIMENTS: dict[str, str] = {
     "prediction": "efuzzy.prediction:run_experiment",
+    "closed-loop": "efuzzy.simulation:run_experiment",
 }
 
 ExperimentFn = Callable[[Mapping[str, Any], int], Mapping[str, Any]]
