@@ -1,8 +1,8 @@
 """efuzzy: evolving fuzzy state-space learning and LMI-certified online control.
 
-The public surface: :func:`make` (configured plug-ins by registry name), :func:`simulate` (the closed loop), the four interfaces
-(:class:`Plant`, :class:`Learner`, :class:`Designer`, :class:`Solver`) and the value types that
-cross them.
+The public surface: :func:`make` (configured plug-ins by registry name), :func:`simulate`
+(the closed loop of Fig. 1), the four interfaces (:class:`Plant`, :class:`Learner`,
+:class:`Designer`, :class:`Solver`) and the value types that cross them.
 """
 
 from .designer import Designer

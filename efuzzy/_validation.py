@@ -54,7 +54,9 @@ def as_matrix(name: str, value: Any, shape: tuple[int | None, int | None]) -> np
         ) from None
     if arr.ndim == 1 and shape[1] == 1:
         arr = arr.reshape(-1, 1)
-    if arr.ndim != 2 or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+    if arr.ndim != 2 or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+    ):
         want = "x".join("*" if s is None else str(s) for s in shape)
         raise ValidationError(f"{name} must have shape {want}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -2,7 +2,7 @@
 
 One step ``k`` of :class:`ClosedLoop`::
 
-    y(k)  = x(k) + v(k)                        measurement (noise optional)
+    y(k)  = plant.measure(k, x(k)) + v(k)      measurement (noise optional)
     learner.learn_one(e(k-1), u(k-1), e(k))    e = y - x*: learner coordinates (setpoint x*)
     rb    = learner.rule_base()                the only thing the designer sees
     in the control window [k_on, k_off):
@@ -21,13 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_vector, check_int, check_range
+from ._validation import as_vector, check_choice, check_int, check_range
 from .controller import PDCController
 from .errors import ValidationError
 from .learner import Learner
 from .plant import Plant
 
-__all__ = ["ClosedLoop"]
+__all__ = ["ClosedLoop", "ON_INVALID"]
+
+ON_INVALID = ("raise", "skip")
 
 
 class ClosedLoop:
@@ -44,6 +46,10 @@ class ClosedLoop:
     measurement_noise, process_noise : standard deviations of Gaussian noise added to what the
         learner and controller see, and to the plant's next state.
     seed : seed of the noise generator.
+    on_invalid : {"raise", "skip"}
+        A non-finite measurement raises :class:`~efuzzy.errors.ValidationError` (default),
+        or is skipped and counted in :attr:`skipped`: the learner learns from no transition
+        that touches it, the controller holds the previous input and does not redesign.
     """
 
     def __init__(
@@ -57,6 +63,7 @@ class ClosedLoop:
         measurement_noise: float = 0.0,
         process_noise: float = 0.0,
         seed: int = 0,
+        on_invalid: str = "raise",
     ) -> None:
         n = plant.n_states
         self.plant, self.learner, self.controller = plant, learner, controller
@@ -72,12 +79,15 @@ class ClosedLoop:
         self.measurement_noise = check_range("measurement_noise", measurement_noise, 0.0)
         self.process_noise = check_range("process_noise", process_noise, 0.0)
         self._rng = np.random.default_rng(check_int("seed", seed, 0))
+        self.on_invalid = check_choice("on_invalid", on_invalid, ON_INVALID)
+        self.skipped = 0
         self.k = 0
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._last = (np.zeros(plant.n_inputs), np.zeros(plant.n_inputs))
         self._zero_u = np.zeros(plant.n_inputs)
 
     def _measure(self) -> np.ndarray:
-        y = self.x
+        y = np.asarray(self.plant.measure(self.k, self.x), dtype=float)
         if self.measurement_noise:
             y = y + self._rng.normal(0.0, self.measurement_noise, y.shape)
         return y - self.setpoint
@@ -89,25 +99,38 @@ class ClosedLoop:
         """Advance one step; return the step's record (state, input, design, estimate)."""
         k, x = self.k, self.x
         e = self._measure()
-        if self._prev is not None:
+        valid = bool(np.all(np.isfinite(e)))
+        if not valid and self.on_invalid == "raise":
+            raise ValidationError(
+                f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
+                "on_invalid='skip' to skip missing samples"
+            )
+        if valid and self._prev is not None:
             self.learner.learn_one(self._prev[0], self._prev[1], e)
         rb = self.learner.rule_base()
         record: dict[str, Any] = {"k": k, "x": x, "e": e, "rules": rb.n_rules}
         u = u_lin = self._zero_u
         design = None
         if self.controller is not None and self.in_window(k):
-            design = self.controller.update(rb, e)
-            u, u_lin = self.controller.control(rb, e)
+            if valid:
+                design = self.controller.update(rb, e)
+                u, u_lin = self.controller.control(rb, e)
+            else:
+                u, u_lin = self._last
+        if not valid:
+            self.skipped += 1
         record.update(
-            u=u, u_linear=u_lin, active=int(rb.active(e).size) if rb.n_rules else 0,
-            design=design, estimate=self.learner.predict_one(e, u),
+            u=u, u_linear=u_lin, active=int(rb.active(e).size) if valid and rb.n_rules else 0,
+            design=design, estimate=self.learner.predict_one(e, u) if valid else None,
+            skipped=not valid,
         )
         x_next = self.plant.step(k, x, u)
         if not np.all(np.isfinite(x_next)):
             raise FloatingPointError(f"the plant state became non-finite at k={k}: {x_next}")
         if self.process_noise:
             x_next = x_next + self._rng.normal(0.0, self.process_noise, x_next.shape)
-        self._prev = (e, u)
+        self._prev = (e, u) if valid else None
+        self._last = (u, u_lin)
         self.x = np.asarray(x_next, dtype=float)
         self.k = k + 1
         return record

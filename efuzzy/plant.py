@@ -41,3 +41,11 @@ class Plant(Component, ABC):
     @abstractmethod
     def step(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Next state ``x(k+1)`` from step index ``k``, state ``x(k)`` and input ``u(k)``."""
+
+    def measure(self, k: int, x: np.ndarray) -> np.ndarray:
+        """What the sensors report of state ``x(k)`` (all states, ``y = x``, as in the paper).
+
+        Override to model sensor faults: a non-finite entry is a missing sample, which the
+        closed loop rejects or skips according to its ``on_invalid`` policy.
+        """
+        return x

@@ -61,6 +61,7 @@ def _trajectory(records: list[dict], n: int, m: int, setpoint: np.ndarray) -> pd
     cols["margin"] = [d.margin if d is not None else np.nan for d in designs]
     cols["solve_time"] = [d.solve_time if d is not None else 0.0 for d in designs]
     cols["input_bound"] = [bool(d.input_bound) if d is not None else False for d in designs]
+    cols["skipped"] = [r["skipped"] for r in records]
     cols.update({f"xhat{j + 1}": est[:, j] for j in range(n)})
     return pd.DataFrame(cols)
 
@@ -75,6 +76,7 @@ def _metrics(
     out: dict[str, Any] = {
         "rules": int(traj["rules"].iloc[-1]),
         "rmse": M.rmse(X[1:][ok], xhat[ok]) if ok.any() else float("nan"),
+        "skipped": int(traj["skipped"].sum()),
     }
     window = slice(k_on, k_off)
     status = traj["design"].iloc[window]
@@ -117,6 +119,7 @@ def simulate(
     measurement_noise: float = 0.0,
     process_noise: float = 0.0,
     seed: int = 0,
+    on_invalid: str = "raise",
 ) -> SimulationResult:
     """Run the evolving closed loop of Fig. 1 and measure it.
 
@@ -134,6 +137,7 @@ def simulate(
     bands : settling bands per state (default: 2 % of the largest ``|x_j - x*_j|`` before
         ``k_on``, the paper's rule; for the Henon map the paper quotes 0.0256 and 0.0077).
     measurement_noise, process_noise, seed : Gaussian noise, see :class:`ClosedLoop`.
+    on_invalid : ``"raise"`` or ``"skip"`` non-finite measurements, see :class:`ClosedLoop`.
 
     Returns
     -------
@@ -159,7 +163,8 @@ def simulate(
     if bands is not None:
         bands = as_vector("bands", bands, plant.n_states)
     loop = ClosedLoop(
-        plant, learner, controller, window, x0, setpoint, measurement_noise, process_noise, seed
+        plant, learner, controller, window, x0, setpoint, measurement_noise, process_noise, seed,
+        on_invalid,
     )
     with threadpool_limits(1):
         records = [loop.step() for _ in range(steps)]
@@ -176,7 +181,7 @@ def simulate(
     params={
         "steps": 600, "control": [500, 600], "fallback": "relax", "bands": None,
         "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
-        "history": False,
+        "on_invalid": "raise", "history": False,
     },
 )
 def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
@@ -192,6 +197,7 @@ def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
         control=None if p["control"] is None else tuple(p["control"]), x0=p["x0"],
         fallback=p["fallback"], setpoint=p["setpoint"], bands=p["bands"],
         measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
+        on_invalid=p["on_invalid"],
     )
     out: dict[str, Any] = dict(res.metrics)
     if p["history"]:
