@@ -108,7 +108,7 @@ class LQR(Designer):
         except ValidationError as exc:
             return Design(_rules_tuple(rules), Status.ERROR, False, message=str(exc))
         gains, riccati = [], []
-        for r, A, B in zip(models.rules, models.A, models.B):
+        for r, A, B in zip(models.rules, models.A, models.B, strict=True):
             if not _stabilisable(A, B):
                 return Design(
                     models.rules, Status.INFEASIBLE, False, solver="dlqr",

@@ -1,10 +1,88 @@
-"""Placeholder (being implemented)."""
+"""A configurable fallback chain of solvers, e.g. ``clarabel-direct -> scs``.
 
+Members are tried in order; the first whose point passes the backend-free certificate
+(:func:`efuzzy.lmi.certificate.check`) -- or, with ``require_certificate=False``, the first
+that returns a point at all -- wins. A member that proves infeasibility ends the chain unless
+``retry_infeasible`` is set (an interior-point infeasibility certificate is reliable; asking a
+first-order method again mostly costs its iteration cap).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any, ClassVar
+
+from .. import registry
+from ..errors import ValidationError
+from ..lmi import LMIProblem
+from ..lmi.certificate import check
 from ..solver import Solver
+from ..types import Solution, Status
+
+__all__ = ["SolverChain"]
 
 
 class SolverChain(Solver):
-    """Placeholder."""
+    """Try several solvers in turn.
 
-    def solve(self, problem):
-        raise NotImplementedError
+    Parameters
+    ----------
+    solvers : sequence of registry names, Solver classes or instances
+        The members, in order (at least one).
+    require_certificate : bool
+        Fall through when a member's point fails the certificate.
+    retry_infeasible : bool
+        Fall through also when a member reports the problem infeasible.
+    """
+
+    capabilities: ClassVar[frozenset[str]] = frozenset({"sdp"})
+
+    def __init__(
+        self,
+        solvers: Sequence[Any] = ("clarabel-direct", "scs"),
+        require_certificate: bool = True,
+        retry_infeasible: bool = False,
+    ) -> None:
+        if isinstance(solvers, (str, Solver)) or not isinstance(solvers, Sequence):
+            raise ValidationError(
+                f"solvers must be a sequence of solver names, classes or instances, "
+                f"got {solvers!r}"
+            )
+        if len(solvers) == 0:
+            raise ValidationError("solvers must name at least one solver, got an empty sequence")
+        self.solvers = tuple(solvers)
+        self.require_certificate = bool(require_certificate)
+        self.retry_infeasible = bool(retry_infeasible)
+        self._members: list[Solver] = []
+        for s in self.solvers:
+            member = registry.make("solver", s)
+            if not isinstance(member, Solver):
+                raise ValidationError(f"solvers entries must resolve to Solvers, got {member!r}")
+            self._members.append(member)
+        caps = frozenset.intersection(*(type(m).capabilities for m in self._members))
+        self.capabilities = caps  # the chain can do what every member can
+
+    def solve(self, problem: LMIProblem) -> Solution:
+        """The first acceptable member solution (the last one tried if none is)."""
+        t0 = time.perf_counter()
+        trail, last = [], None
+        for member in self._members:
+            sol = member.solve(problem)
+            last = sol
+            accepted = sol.status.has_solution and (
+                not self.require_certificate or check(problem, sol.y).ok
+            )
+            trail.append(f"{sol.solver}:{sol.status.value}" + ("" if accepted or not
+                         sol.status.has_solution else "(uncertified)"))
+            if accepted or (sol.status is Status.INFEASIBLE and not self.retry_infeasible):
+                break
+        return Solution(
+            last.status, last.y, last.solver, last.native_status, time.perf_counter() - t0,
+            last.iterations, " -> ".join(trail) + (f"; {last.message}" if last.message else ""),
+        )
+
+    @classmethod
+    def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
+        yield {}
+        yield {"solvers": ["clarabel-direct", "clarabel"], "retry_infeasible": True}
