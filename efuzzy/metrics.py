@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import ValidationError
+
 __all__ = ["rmse", "settling_steps", "energy", "input_peaks", "HENON_BANDS"]
 
 #: 2 % bands of the paper, from the uncontrolled Henon range (x1 and x2).
@@ -27,7 +29,7 @@ def rmse(actual: np.ndarray, estimate: np.ndarray) -> float:
     actual = np.asarray(actual, float)
     estimate = np.asarray(estimate, float)
     if actual.shape != estimate.shape or actual.ndim != 2 or actual.shape[0] == 0:
-        raise ValueError(
+        raise ValidationError(
             f"actual and estimate must be equal, non-empty (k_f, n) arrays; got "
             f"{actual.shape} and {estimate.shape}"
         )
@@ -39,10 +41,19 @@ def settling_steps(states: np.ndarray, bands) -> int | None:
 
     ``states[0]`` is ``x(k_on)``; the result ``t`` is the smallest index such that
     ``|x_j(k_on + s)| <= band_j`` for all ``s >= t`` and all j, or None when the last state
-    is outside the band (the state never settles in the window).
+    is outside the band (the state never settles in the window). ``bands`` is one width per
+    state, or one for all.
     """
     states = np.asarray(states, float)
-    inside = np.all(np.abs(states) <= np.asarray(bands, float), axis=1)
+    bands = np.asarray(bands, float)
+    if states.ndim == 2 and bands.ndim == 0:
+        bands = np.full(states.shape[1], float(bands))
+    if states.ndim != 2 or bands.shape != (states.shape[1],) or np.any(~(bands >= 0.0)):
+        raise ValidationError(
+            f"states must be a (K, n) array and bands one non-negative number or n of them; "
+            f"got states of shape {states.shape} and bands {bands.tolist()}"
+        )
+    inside = np.all(np.abs(states) <= bands, axis=1)
     if inside.size == 0 or not inside[-1]:
         return None
     outside = np.flatnonzero(~inside)

@@ -171,18 +171,18 @@ class SSFBeM(Learner):
             self._offset, self._scale = np.zeros(n), np.ones(n)
         self._p = 1 + n + (m if self.input_model == "learned" else 0)
         cap = 16
-        self._lower = np.empty((cap, n))
-        self._upper = np.empty((cap, n))
-        self._theta = np.empty((cap, self._p, n))  # x(k+1) - B u ~ theta^T phi
-        self._P = np.empty((cap, self._p, self._p))
-        self._trace0 = np.empty(cap)  # trace of each rule's initial covariance (windup cap)
-        self._rev = np.empty(cap, dtype=np.int64)
+        self._lower = np.zeros((cap, n))
+        self._upper = np.zeros((cap, n))
+        self._theta = np.zeros((cap, self._p, n))  # x(k+1) - B u ~ theta^T phi
+        self._P = np.zeros((cap, self._p, self._p))
+        self._trace0 = np.zeros(cap)  # trace of each rule's initial covariance (windup cap)
+        self._rev = np.zeros(cap, dtype=np.int64)
 
     def _grow(self) -> None:
         cap = 2 * self._lower.shape[0]
         for name in ("_lower", "_upper", "_theta", "_P", "_trace0", "_rev"):
             old = getattr(self, name)
-            new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
+            new = np.zeros((cap,) + old.shape[1:], dtype=old.dtype)
             new[: self._c] = old[: self._c]
             setattr(self, name, new)
 
@@ -199,15 +199,12 @@ class SSFBeM(Learner):
             return value
         return as_vector(name, value, size)
 
-    def _check(self, x: Any, u: Any, x_next: Any = None):
-        """Validate one sample; raises before any state is touched."""
+    def _check(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Validate a state and an input; raises before any state is touched."""
         n = self._n
         x = self._vector("x", x, n)
         if n is None:
-            n_expected = (
-                self.input_matrix.shape[0] if self.input_matrix is not None
-                else self.bounds.shape[0] if self.bounds is not None else None
-            )
+            n_expected = self._declared_states()
             if n_expected is not None and x.shape[0] != n_expected:
                 source = "input_matrix" if self.input_matrix is not None else "bounds"
                 raise ValidationError(
@@ -217,10 +214,13 @@ class SSFBeM(Learner):
             m = None if self.input_matrix is None else self.input_matrix.shape[1]
         else:
             m = self._m
-        u = self._vector("u", u, m)
-        if x_next is not None:
-            x_next = self._vector("x_next", x_next, x.shape[0])
-        return x, u, x_next
+        return x, self._vector("u", u, m)
+
+    def _declared_states(self) -> int | None:
+        """State dimension fixed by the parameters before any sample, if any."""
+        if self.input_matrix is not None:
+            return self.input_matrix.shape[0]
+        return None if self.bounds is None else self.bounds.shape[0]
 
     # --------------------------------------------------------------- helpers
     def _regressor(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -256,7 +256,7 @@ class SSFBeM(Learner):
         in unexplored space, where the paper would create a rule with no model yet); None if
         the learner has no rule.
         """
-        x, u, _ = self._check(x, u)
+        x, u = self._check(x, u)
         if self._c == 0:
             return None
         s, inside = self._evaluate(self._granulate(x))
@@ -281,7 +281,8 @@ class SSFBeM(Learner):
         Invalid input raises :class:`~efuzzy.errors.ValidationError` and leaves the learner
         unchanged.
         """
-        x, u, x_next = self._check(x, u, x_next)
+        x, u = self._check(x, u)
+        x_next = self._vector("x_next", x_next, x.shape[0])
         if self._n is None:
             self._allocate(x.shape[0], u.shape[0])
         z = self._granulate(x)
@@ -401,7 +402,7 @@ class SSFBeM(Learner):
     def rule_base(self) -> RuleBase:
         """Read-only snapshot: granules, ``(a0, A, B)`` per rule and model revisions."""
         if self._n is None:
-            n = 0 if self.input_matrix is None else self.input_matrix.shape[0]
+            n = self._declared_states() or 0
             m = 1 if self.input_matrix is None else self.input_matrix.shape[1]
             empty = np.zeros((0, n))
             return RuleBase(empty, empty, empty, np.zeros((0, n, n)), np.zeros((0, n, m)),
