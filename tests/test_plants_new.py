@@ -1,4 +1,7 @@
-"""Tests of the plants added for issue 7: lozi, henon-3d, henon-tv, lorenz."""
+"""Tests of the plants added for issue 7: lozi, henon-3d, henon-tv, lorenz.
+
+The conformance suite runs on them in ``test_conformance_base.py`` (every built-in plant).
+"""
 
 from __future__ import annotations
 
@@ -82,14 +85,6 @@ def test_step_does_not_mutate_inputs(name):
     plant.step(5, x, u)
     np.testing.assert_array_equal(x, plant.x0)
     np.testing.assert_array_equal(u, [0.3])
-
-
-@pytest.mark.parametrize("name", sorted(NEW_PLANTS))
-def test_conformance_checks(name):
-    pytest.importorskip("efuzzy.testing.checks_plant", reason="plant checks not written yet")
-    from efuzzy.testing import check_component
-
-    check_component(NEW_PLANTS[name])
 
 
 # --- Lozi ----------------------------------------------------------------------------------

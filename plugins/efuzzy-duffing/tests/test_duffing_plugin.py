@@ -1,6 +1,7 @@
 """The plugin's own tests: equations, certificate, registration, and the closed loop."""
 
 import math
+import re
 
 import efuzzy
 import numpy as np
@@ -124,12 +125,18 @@ def test_designer_rejects_bad_parameters(params, pattern):
         PolePlacement(**params)
 
 
-def test_designer_rejects_bad_calls():
+@pytest.mark.parametrize(
+    ("rules", "x", "poles", "pattern"),
+    [([3], [0.0, 0.0], 0.5, r"rules must be indices in \[0, 1\), got \[3\]"),
+     ([], [0.0, 0.0], 0.5, r"rules must be a non-empty"),
+     ([0], [np.nan, 0.0], 0.5, r"x must be a finite state of length 2"),
+     ([0], [0.0, 0.0], [0.1, 0.2, 0.3], r"poles has 3 entries but the rule base has 2")],
+)
+def test_designer_refuses_calls_it_cannot_design_for(rules, x, poles, pattern):
     rb = rule_base([DUFFING_A], [[[1.0], [0.0]]], [[0.0, 0.0]])
-    with pytest.raises(ValidationError, match=r"rules must be .* in \[0, 1\), got \[3\]"):
-        PolePlacement().design(rb, np.zeros(2), np.array([3]))
-    with pytest.raises(ValidationError, match=r"poles has 3 entries but the rule base has 2"):
-        PolePlacement(poles=[0.1, 0.2, 0.3]).design(rb, np.zeros(2), np.array([0]))
+    design = PolePlacement(poles=poles).design(rb, np.array(x), np.array(rules, dtype=int))
+    assert not design.certified and design.K is None and design.status is Status.ERROR
+    assert re.search(pattern, design.message), design.message
 
 
 # --- registration and use --------------------------------------------------------------------

@@ -28,7 +28,8 @@ class PolePlacement(Designer):
       gains) only if the margin is positive.
 
     A rule whose model is not finite or whose ``(A^i, B^i)`` is not controllable makes the
-    whole design uncertified, with the reason in ``Design.message``. This is a per-rule
+    whole design uncertified, with the reason in ``Design.message``; so does a call that
+    cannot be designed for (see :meth:`design`). This is a per-rule
     (local) certificate: unlike the LMI designers it does not prove stability of the blended
     PDC loop, eq. (closedloop), when several rules are active at once.
 
@@ -68,38 +69,58 @@ class PolePlacement(Designer):
             )
         return np.array(self.poles)
 
+    @staticmethod
+    def _rules(rule_base: RuleBase, x: np.ndarray, rules: np.ndarray) -> tuple[int, ...]:
+        idx = np.asarray(rules)
+        if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
+            raise ValidationError(f"rules must be a non-empty 1-D array of indices, got {rules!r}")
+        if idx.min() < 0 or idx.max() >= rule_base.n_rules:
+            raise ValidationError(
+                f"rules must be indices in [0, {rule_base.n_rules}), got {idx.tolist()}"
+            )
+        state = np.asarray(x, dtype=float)
+        if state.shape != (rule_base.n_states,) or not np.all(np.isfinite(state)):
+            raise ValidationError(
+                f"x must be a finite state of length {rule_base.n_states}, got {state.tolist()}"
+            )
+        return tuple(idx.tolist())
+
     def design(
         self, rule_base: RuleBase, x: np.ndarray, rules: np.ndarray, solver: object = None
     ) -> Design:
+        """Gains for ``rules`` (``solver`` is ignored: nothing is solved).
+
+        Never raises: a call that cannot be designed for (no rules, an index out of range, a
+        non-finite state or model, ``poles`` of the wrong length) returns an uncertified
+        ``Design`` whose ``message`` says why.
+        """
         import control
 
-        rules = tuple(int(i) for i in rules)
-        bad = [i for i in rules if not 0 <= i < rule_base.n_rules]
-        if not rules or bad:
-            raise ValidationError(
-                f"rules must be a non-empty list of rule indices in [0, {rule_base.n_rules}), "
-                f"got {list(rules)}"
-            )
+        try:
+            chosen = self._rules(rule_base, x, rules)
+            poles = self._target(rule_base.n_states)
+        except ValidationError as exc:
+            asked = tuple(int(i) for i in np.ravel(rules) if isinstance(i, (int, np.integer)))
+            return Design(asked, Status.ERROR, False, message=str(exc))
         n, m = rule_base.n_states, rule_base.n_inputs
-        poles = self._target(n)
-        K, u0 = np.empty((len(rules), m, n)), np.empty((len(rules), m))
-        for r, i in enumerate(rules):
+        K, u0 = np.empty((len(chosen), m, n)), np.empty((len(chosen), m))
+        for r, i in enumerate(chosen):
             A, B, a0 = rule_base.A[i], rule_base.B[i], rule_base.a0[i]
             if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(a0))):
-                return Design(rules, Status.ERROR, False, message=f"rule {i}: model not finite")
+                return Design(chosen, Status.ERROR, False, message=f"rule {i}: model not finite")
             if np.linalg.matrix_rank(control.ctrb(A, B)) < n:
-                return Design(rules, Status.INFEASIBLE, False,
+                return Design(chosen, Status.INFEASIBLE, False,
                               message=f"rule {i}: (A, B) is not controllable")
             try:
                 K[r] = -np.asarray(control.place(A, B, poles))
             except (ValueError, np.linalg.LinAlgError) as exc:
-                return Design(rules, Status.ERROR, False, message=f"rule {i}: place failed: {exc}")
+                return Design(chosen, Status.ERROR, False, message=f"rule {i}: place failed: {exc}")
             u0[r] = -np.linalg.lstsq(B, a0, rcond=None)[0]
-        margin = self.certify(rule_base, rules, K)
+        margin = self.certify(rule_base, chosen, K)
         if not margin > 0:
-            return Design(rules, Status.OPTIMAL, False, margin=margin,
+            return Design(chosen, Status.OPTIMAL, False, margin=margin,
                           message=f"Schur margin {margin:.3g} is not positive")
-        return Design(rules, Status.OPTIMAL, True, K, u0, margin=margin, solver="pole-placement")
+        return Design(chosen, Status.OPTIMAL, True, K, u0, margin=margin, solver="pole-placement")
 
     @staticmethod
     def certify(rule_base: RuleBase, rules: Sequence[int], K: np.ndarray) -> float:
