@@ -44,8 +44,13 @@ nav:
       - Registry: api/registry.md
       - Plants: api/plants.md
       - Learners: api/learners.md
+      - Designers: api/designers.md
+      - LMI problems: api/lmi.md
+      - Solvers: api/solvers.md
       - Closed loop: api/loop.md
       - Metrics: api/metrics.md
+      - Studies: api/study.md
+      - Experiments, figures, CLI: api/experiments.md
       - Testing: api/testing.md
 
 validation:

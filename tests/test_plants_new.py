@@ -361,3 +361,17 @@ def test_tutorial_designer_certifies_only_schur_rules():
     np.testing.assert_allclose(good.u0, [[-1.0], [-1.0]])
     bad = designer.design(rule_base([0.0, 0.4]), np.zeros(2), np.array([0, 1]))
     assert not bad.certified and bad.K is None and bad.margin == pytest.approx(1 - 1.12)
+
+
+def test_tutorial_designer_fails_only_the_check_the_tutorial_names():
+    from efuzzy.testing import all_checks
+
+    namespace: dict = {}
+    exec(compile(tutorial_code("add-a-designer"), "add-a-designer.md", "exec"), namespace)
+    failed = []
+    for name, check in all_checks([namespace["FixedGain"]]):
+        try:
+            check()
+        except AssertionError:
+            failed.append(name.rsplit(":", 1)[-1])
+    assert failed == ["multi_input"]
