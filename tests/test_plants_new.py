@@ -206,8 +206,7 @@ def test_henon_tv_origin_is_equilibrium_with_scheduled_input():
 def test_henon_tv_study_file_form():
     doc = efuzzy.plants.henon_tv.__doc__
     table = tomllib.loads(doc.split("::", 1)[1])["plant"]
-    name = table.pop("name")
-    plant = efuzzy.make("plant", name, **table)
+    plant = efuzzy.make("plant", table["name"], **table["params"])
     assert plant.parameters_at(300)["alpha"] == pytest.approx(1.3)
     assert plant.parameters_at(550)["constant"] == 0.85
     assert plant.parameters_at(550)["input_gain"] == 0.6

@@ -7,6 +7,8 @@ it, the second from it on. In a TOML study file::
 
     [plant]
     name = "henon-tv"
+
+    [plant.params]
     alpha = [[200, 1.4], [400, 1.2]]          # drift 1.4 -> 1.2 over k = 200..400
     constant = [[550, 1.0], [550, 0.85]]      # actuator fault at k = 550 ...
     input_gain = [[550, 1.0], [550, 0.6]]     # ... and 40 % loss of input effectiveness
