@@ -7,7 +7,8 @@ one-step error. A configuration PASSes when its rule count is within 15 % of the
 its rmse at or below the paper's at every rho.
 
     python benchmarks/learner_options.py            # the option grid (a few seconds)
-    python benchmarks/learner_options.py --speed    # learn_one samples/s at ~60 rules, 2-D
+    python benchmarks/learner_options.py --speed    # samples/s at ~60 rules in 2-D
+    python benchmarks/learner_options.py --oracle   # batch floor of each estimate
 
 The ``x0`` columns repeat the default configuration from other initial states on the same
 attractor (no paper reference there): a check that the defaults are not fitted to one orbit.
@@ -16,6 +17,7 @@ attractor (no paper reference there): a check that the defaults are not fitted t
 from __future__ import annotations
 
 import argparse
+import pickle
 import time
 
 import numpy as np
@@ -117,27 +119,86 @@ def grid() -> None:
         print(f"| default, x0={list(x0)}: rmse (rules) | {cells} | |")
 
 
-def speed(n_samples: int = 20_000) -> None:
-    """learn_one throughput on the Henon attractor after ~60 rules have formed (rho=0.1)."""
+def speed(n_samples: int = 5_000, repeats: int = 5) -> None:
+    """learn_one throughput on the Henon attractor once ~60 rules have formed (rho = 0.1).
+
+    Each configuration is warmed up on 400 samples, then timed ``repeats`` times on the next
+    ``n_samples`` from the same warm state (restored from a pickle); the best repeat is
+    reported, as timeit does, because a shared machine only ever adds time.
+    """
     orbit = henon_orbit(steps=400 + n_samples + 1)
     u = np.zeros(1)
-    print("| configuration | rules at start | rules at end | learn_one samples/s |")
-    print("|---|---|---|---|")
-    for name in ("default", "estimate=blend rls=global", "rls=active", "forgetting=0.99"):
+    print("| configuration | rules at start | rules at end | learn_one samples/s | "
+          "predict_one samples/s |")
+    print("|---|---|---|---|---|")
+    for name in ("default", "estimate=blend", "estimate=blend rls=global", "rls=active",
+                 "forgetting=0.99"):
         learner = SSFBeM(rho=0.1, **CONFIGS[name])
         for k in range(400):
             learner.learn_one(orbit[k], u, orbit[k + 1])
-        start_rules = learner.n_rules
-        t0 = time.perf_counter()
-        for k in range(400, 400 + n_samples):
-            learner.learn_one(orbit[k], u, orbit[k + 1])
-        rate = n_samples / (time.perf_counter() - t0)
-        print(f"| {name} | {start_rules} | {learner.n_rules} | {rate:,.0f} |")
+        warm = pickle.dumps(learner)
+        learn_best = predict_best = np.inf
+        for _ in range(repeats):
+            learner = pickle.loads(warm)
+            t0 = time.perf_counter()
+            for k in range(400, 400 + n_samples):
+                learner.learn_one(orbit[k], u, orbit[k + 1])
+            learn_best = min(learn_best, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for k in range(400, 400 + n_samples):
+                learner.predict_one(orbit[k], u)
+            predict_best = min(predict_best, time.perf_counter() - t0)
+        print(f"| {name} | {pickle.loads(warm).n_rules} | {learner.n_rules} | "
+              f"{n_samples / learn_best:,.0f} | {n_samples / predict_best:,.0f} |")
+
+
+def oracle() -> None:
+    """Structural floor of each estimate: batch least squares on the final granules.
+
+    The default learner's granules after k = 500 are frozen; the local models are then fitted
+    in one batch to all 500 transitions (in-sample, so a lower bound on what any online rule
+    could do with those granules) and scored with eq. (rmsee):
+
+    * ``blend, global fit``: all models jointly, so that eq. (outest) fits best;
+    * ``blend, local fits``: each rule on its own, weighted by ``mu^ir``, then eq. (outest);
+    * ``winner``: each rule on the samples where it is the most similar active rule, and
+      predicting there.
+    """
+    orbit = henon_orbit()
+    print("| rho | rules | blend, global fit | blend, local fits | winner | paper |")
+    print("|---|---|---|---|---|---|")
+    for rho, paper in zip(RHOS, PAPER_RMSE, strict=True):
+        learner = SSFBeM(rho=rho)
+        one_step(learner, orbit)
+        rb = learner.rule_base()
+        x, y = orbit[1:501], orbit[2:502]
+        mu = np.array([rb.activations(xk) for xk in x])
+        keep = mu.any(axis=1)
+        x, y, mu = x[keep], y[keep], mu[keep]
+        phi = np.column_stack([np.ones(len(x)), x])
+        joint = np.einsum("ki,kp->kip", mu, phi).reshape(len(x), -1)
+        fit = joint @ np.linalg.lstsq(joint, y, rcond=None)[0]
+        local = np.zeros_like(y)
+        winner_fit = np.zeros_like(y)
+        winners = mu.argmax(axis=1)
+        for i in range(rb.n_rules):
+            sw = np.sqrt(mu[:, i])[:, None]
+            theta = np.linalg.lstsq(phi * sw, y * sw, rcond=None)[0]
+            local += mu[:, [i]] * (phi @ theta)
+            mine = winners == i
+            if mine.any():
+                theta = np.linalg.lstsq(phi[mine], y[mine], rcond=None)[0]
+                winner_fit[mine] = phi[mine] @ theta
+        cells = " | ".join(f"{rmse(y, e):.4f}" for e in (fit, local, winner_fit))
+        print(f"| {rho:g} | {rb.n_rules} | {cells} | {paper:.4f} |")
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--speed", action="store_true", help="measure learn_one throughput")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--speed", action="store_true", help="measure the per-sample throughput")
+    mode.add_argument("--oracle", action="store_true",
+                      help="batch least-squares floor of each estimate on the final granules")
     args = parser.parse_args()
     with threadpool_limits(1):
-        speed() if args.speed else grid()
+        speed() if args.speed else oracle() if args.oracle else grid()

@@ -290,11 +290,11 @@ class SSFBeM(Learner):
         target = self._target(u, x_next)
         if self._c:
             s, inside = self._evaluate(z)
-            active = inside.any()
+            winner = int(np.argmax(np.where(inside, s, -np.inf)))
+            active = bool(inside[winner])  # the argmax is inside whenever any rule is
         else:
             s, inside, active = None, None, False
         if active:
-            winner = int(np.argmax(np.where(inside, s, -np.inf)))
             np.minimum(self._lower[winner], z, out=self._lower[winner])
             np.maximum(self._upper[winner], z, out=self._upper[winner])
             if self.rls_update == "winner":
@@ -363,10 +363,10 @@ class SSFBeM(Learner):
         (``shared=True``) ``h = w phi``, a common ``d = lam + sum_j w_j^2 phi^T P_j phi`` and
         the common error of the blended estimate ``y - sum_j w_j theta_j^T phi``. With gain
         ``g = P h / d``: ``theta += g e^T`` and the Joseph form
-        ``P = [(I - g h^T) P (I - g h^T)^T + (d - h^T P h) g g^T] / lam`` -- a congruence
-        plus a positive semidefinite term, so ``P`` stays symmetric positive definite in
-        floating point. The congruence is evaluated as two rank-one corrections,
-        ``GP = P - g (P h)^T`` then ``GP - (GP h) g^T``.
+        ``P = [(I - g h^T) P (I - g h^T)^T + r g g^T] / lam`` with ``r = d - h^T P h`` --
+        a congruence plus a positive semidefinite term, so ``P`` stays symmetric positive
+        definite in floating point. It is evaluated as two rank-one corrections,
+        ``GP = P - g (P h)^T`` then ``GP - (GP h - r g) g^T``, and symmetrised.
         """
         lam = self.forgetting
         P = self._P[idx]  # (r, p, p)
@@ -379,19 +379,17 @@ class SSFBeM(Learner):
             hPh = w * w * quad
             d = lam + hPh.sum()
             g = Ph / d
-            err = target - w @ pred
-            theta += g[:, :, None] * err
+            theta += g[:, :, None] * (target - w @ pred)
             GP = P - g[:, :, None] * Ph[:, None, :]
-            GPh = (GP @ phi) * w[:, None]
+            v = (GP @ phi) * w[:, None] - (d - hPh)[:, None] * g
         else:
-            Ph, hPh = Pphi, quad
-            d = lam / w + quad
-            g = Pphi / d[:, None]
+            r = lam / w  # innovation variance beyond the model's: d - phi^T P phi
+            g = Pphi / (r + quad)[:, None]
             theta += g[:, :, None] * (target - pred)[:, None, :]
-            GP = P - g[:, :, None] * Ph[:, None, :]
-            GPh = GP @ phi
-        P = GP - GPh[:, :, None] * g[:, None, :]
-        P += np.reshape(d - hPh, (-1, 1, 1)) * (g[:, :, None] * g[:, None, :])
+            GP = P - g[:, :, None] * Pphi[:, None, :]
+            v = GP @ phi - r[:, None] * g
+        # (I - g h^T) P (I - g h^T)^T + r g g^T = GP - (GP h - r g) g^T
+        P = GP - v[:, :, None] * g[:, None, :]
         if lam < 1.0:
             trace = np.trace(P, axis1=1, axis2=2)
             P /= np.where(trace <= lam * self._trace0[idx], lam, 1.0)[:, None, None]
