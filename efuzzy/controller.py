@@ -21,6 +21,12 @@ When the design fails, :attr:`PDCController.fallback` decides what happens:
     if an active rule has no gains yet, redesign the same rules *without* the input-bound
     LMIs; gains certified that way are applied and the step is recorded with
     ``input_bound=False``. If that fails too, behave as ``"withhold"``.
+
+When no rule is active at ``x(k)`` (the state is in unexplored space), ``unexplored``
+decides: ``"nearest"`` (default) designs for and applies the most similar rule with
+``mu = 1`` -- the paper creates a rule at ``x(k)`` with ``mu^{c+1} = 1`` and, with inherited
+initial models, that rule's model *is* the nearest rule's -- while ``"zero"`` applies
+``u = 0`` until a rule covers the state.
 """
 
 from __future__ import annotations
@@ -34,9 +40,10 @@ from .designer import Designer
 from .solver import Solver
 from .types import Design, RuleBase
 
-__all__ = ["PDCController", "StepDesign", "FALLBACKS"]
+__all__ = ["PDCController", "StepDesign", "FALLBACKS", "UNEXPLORED"]
 
 FALLBACKS = ("keep", "withhold", "relax")
+UNEXPLORED = ("nearest", "zero")
 
 
 @dataclass(frozen=True)
@@ -71,15 +78,20 @@ class PDCController:
     ----------
     designer : the designer; it sees only rule-base snapshots.
     solver : the SDP solver handed to the designer (None: the designer's default).
-    fallback : see module docstring.
+    fallback, unexplored : see module docstring.
     """
 
     def __init__(
-        self, designer: Designer, solver: Solver | None = None, fallback: str = "relax"
+        self,
+        designer: Designer,
+        solver: Solver | None = None,
+        fallback: str = "relax",
+        unexplored: str = "nearest",
     ) -> None:
         self.designer = designer
         self.solver = solver
         self.fallback = check_choice("fallback", fallback, FALLBACKS)
+        self.unexplored = check_choice("unexplored", unexplored, UNEXPLORED)
         self._relaxed: Designer | None = None
         self._n = self._m = 0
         self._K = np.zeros((0, 0, 0))
@@ -126,10 +138,20 @@ class PDCController:
             self._relaxed = relax() if relax is not None else None
         return self._relaxed
 
+    def _weights(self, rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rules acting at ``x`` and their weights ``mu^ir`` (nearest rule if none active)."""
+        if rb.n_rules == 0:
+            return np.zeros(0, dtype=np.intp), np.zeros(0)
+        mu = rb.activations(x)
+        idx = np.flatnonzero(mu)
+        if idx.size == 0 and self.unexplored == "nearest":
+            return np.array([rb.nearest(x)]), np.ones(1)
+        return idx, mu[idx]
+
     def update(self, rb: RuleBase, x: np.ndarray) -> StepDesign:
-        """Redesign the active rules of ``x`` if any of their models changed."""
+        """Redesign the rules acting at ``x`` if any of their models changed."""
         self._ensure(rb)
-        active = rb.active(x)
+        active, _ = self._weights(rb, x)
         if active.size == 0:
             return StepDesign("no-active-rule")
         if np.all(self._rev[active] == rb.revision[active]):
@@ -159,12 +181,11 @@ class PDCController:
     def control(self, rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """PDC input, eq. (controlest): ``(u, K-part of u)`` at state ``x``."""
         self._ensure(rb)
-        mu = rb.activations(x)
-        idx = np.flatnonzero(mu)
+        idx, w = self._weights(rb, x)
         if self.fallback != "keep":
-            idx = idx[self._rev[idx] >= 0]
-        w = mu[idx]
-        if idx.size == 0 or w.sum() == 0.0:
+            keep = self._rev[idx] >= 0
+            idx, w = idx[keep], w[keep]
+        if idx.size == 0:
             zero = np.zeros(self._m)
             return zero, zero.copy()
         if self.fallback != "keep":

@@ -7,6 +7,9 @@ notebooks alike. New figures should start from :func:`figure` to share the style
 * :func:`phase_portrait` -- Fig. 2, the phase plane of the uncontrolled map.
 * :func:`granule_partition` -- Fig. 3, granule supports ``[l, L]`` drawn over the data.
 * :func:`rule_evolution` -- Fig. 4, rule count versus k.
+* :func:`control_states` -- Fig. 5, states against k around the control window.
+* :func:`control_phase` -- Fig. 6, the phase plane of the controlled run: convergence while
+  the controller is on, return to the attractor after it is switched off.
 * :func:`metric_lines` -- a metric against a parameter, one line per group (study reports).
 """
 
@@ -27,7 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 __all__ = ["STYLE", "figure", "save", "state_columns", "phase_portrait", "granule_partition",
-           "rule_evolution", "metric_lines"]
+           "rule_evolution", "control_states", "control_phase", "metric_lines"]
 
 #: rcParams of every efuzzy figure.
 STYLE: dict[str, Any] = {
@@ -154,6 +157,71 @@ def rule_evolution(histories: Mapping[str, pd.DataFrame], title: str = "Rule-bas
         ax.set_ylabel("number of rules $c$")
         ax.set_title(title)
         ax.legend(loc="upper left", ncols=2)
+    return fig
+
+
+def control_states(trajectory: pd.DataFrame, control: tuple[int, int],
+                   bands: Sequence[float] | None = None, margin: int = 30,
+                   title: str = "States around the control window") -> Figure:
+    """Fig. 5: each state (and the input) against k, from ``margin`` steps before ``k_on``.
+
+    Parameters
+    ----------
+    trajectory : closed-loop table with ``k``, ``x1..xn`` and ``u1`` (see
+        :class:`efuzzy.simulation.SimulationResult`).
+    control : ``(k_on, k_off)``; the window is shaded.
+    bands : optional settling band per state, drawn as dashed lines at ``+-band``.
+    """
+    k_on, k_off = control
+    cols = state_columns(trajectory)
+    part = trajectory[(trajectory["k"] >= k_on - margin) & (trajectory["k"] < k_off + margin)]
+    fig, axes = figure(len(cols) + 1, 1, width=7.0, height=1.9 * (len(cols) + 1), sharex=True)
+    with rc_context(STYLE):
+        names = [f"$x_{{{c[1:]}}}(k)$" for c in cols] + ["$u(k)$"]
+        for i, (ax, col, name) in enumerate(zip(axes[:, 0], cols + ["u1"], names,
+                                                strict=True)):
+            ax.axvspan(k_on, k_off, color="tab:blue", alpha=0.08, lw=0,
+                       label="control on" if i == 0 else None)
+            ax.plot(part["k"], part[col], ".-", color=DATA_COLOR, ms=3, lw=0.9)
+            if bands is not None and i < len(cols):
+                for sign in (-1, 1):
+                    ax.axhline(sign * bands[i], color=GRANULE_COLOR, ls="--", lw=0.8,
+                               label="2 % band" if sign > 0 and i == 0 else None)
+            ax.set_ylabel(name)
+        axes[0, 0].legend(loc="upper right", ncols=2)
+        axes[-1, 0].set_xlabel("time step $k$")
+        fig.suptitle(title)
+    return fig
+
+
+def control_phase(trajectory: pd.DataFrame, control: tuple[int, int], after: int = 12,
+                  title: str = "Phase plane: control on, then off") -> Figure:
+    """Fig. 6: the uncontrolled attractor, the controlled approach and the escape after off.
+
+    Steps before ``k_on`` are grey points; ``k_on .. k_off`` is drawn as a blue path with
+    arrows (convergence); ``k_off .. k_off + after`` as a red path (back to the attractor).
+    """
+    k_on, k_off = control
+    cols = state_columns(trajectory)[:2]
+    k = trajectory["k"].to_numpy()
+    pts = trajectory[cols].to_numpy()
+    fig, axes = figure(width=6.5, height=5.0)
+    ax = axes[0, 0]
+    with rc_context(STYLE):
+        _scatter(ax, pts[k < k_on], s=3, c="0.7", label=f"u = 0, k < {k_on}")
+        for sel, color, label in (((k >= k_on) & (k <= k_off), "tab:blue",
+                                   f"control on, {k_on} ≤ k ≤ {k_off}"),
+                                  ((k >= k_off) & (k <= k_off + after), "tab:red",
+                                   f"control off, k ≥ {k_off}")):
+            path = pts[sel]
+            ax.plot(path[:, 0], path[:, 1], "-", color=color, lw=0.8, alpha=0.7, label=label)
+            if len(path) > 1:
+                ax.quiver(path[:-1, 0], path[:-1, 1], np.diff(path[:, 0]), np.diff(path[:, 1]),
+                          color=color, angles="xy", scale_units="xy", scale=1, width=0.004,
+                          zorder=3)
+        ax.plot([0], [0], "+", color="k", ms=10, mew=1.5, label="target $x^* = 0$")
+        ax.set_title(title)
+        ax.legend(loc="upper right", fontsize=8)
     return fig
 
 

@@ -114,6 +114,7 @@ def simulate(
     x0: Any = None,
     *,
     fallback: str = "relax",
+    unexplored: str = "nearest",
     setpoint: Any = None,
     bands: Any = None,
     measurement_noise: float = 0.0,
@@ -132,7 +133,8 @@ def simulate(
     steps : number of steps ``k = 0 .. steps-1``.
     control : ``(k_on, k_off)`` window of the controller, inside ``[0, steps]``.
     x0 : initial state (default: the plant's).
-    fallback : what a failed design does, see :mod:`efuzzy.controller`.
+    fallback, unexplored : what a failed design, and a state no rule covers, do; see
+        :mod:`efuzzy.controller`.
     setpoint : equilibrium to regulate to (default: origin).
     bands : settling bands per state (default: 2 % of the largest ``|x_j - x*_j|`` before
         ``k_on``, the paper's rule; for the Henon map the paper quotes 0.0256 and 0.0077).
@@ -159,7 +161,7 @@ def simulate(
     if designer is not None:
         designer = make("designer", designer)
         solver = None if solver is None else make("solver", solver)
-        controller = PDCController(designer, solver, fallback)
+        controller = PDCController(designer, solver, fallback, unexplored)
     if bands is not None:
         bands = as_vector("bands", bands, plant.n_states)
     loop = ClosedLoop(
@@ -179,7 +181,8 @@ def simulate(
     plugins=("plant", "learner"),
     optional=("designer", "solver"),
     params={
-        "steps": 600, "control": [500, 600], "fallback": "relax", "bands": None,
+        "steps": 600, "control": [500, 600], "fallback": "relax", "unexplored": "nearest",
+        "bands": None,
         "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
         "on_invalid": "raise", "history": False,
     },
@@ -195,7 +198,8 @@ def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
         build(config, "plant"), build(config, "learner"), build(config, "designer"),
         build(config, "solver"), steps=p["steps"],
         control=None if p["control"] is None else tuple(p["control"]), x0=p["x0"],
-        fallback=p["fallback"], setpoint=p["setpoint"], bands=p["bands"],
+        fallback=p["fallback"], unexplored=p["unexplored"], setpoint=p["setpoint"],
+        bands=p["bands"],
         measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
         on_invalid=p["on_invalid"],
     )

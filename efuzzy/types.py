@@ -92,6 +92,13 @@ class RuleBase:
         z = self.granule_coordinates(x)
         return granules.activations(z, self.lower, self.upper, self.rho)[1]
 
+    def nearest(self, x: np.ndarray) -> int:
+        """Index of the rule most similar to ``x`` by eq. (sss), active or not."""
+        if self.n_rules == 0:
+            raise ValueError("an empty rule base has no nearest rule")
+        z = self.granule_coordinates(x)
+        return int(np.argmax(granules.similarity(z, self.lower, self.upper)))
+
     def active(self, x: np.ndarray) -> np.ndarray:
         """Indices of the rules active at ``x`` (``mu^ir > 0``), in increasing order."""
         return np.flatnonzero(self.activations(x) > 0.0)

@@ -68,8 +68,9 @@ def side_by_side(study, results: pd.DataFrame) -> pd.DataFrame | None:
     on = list(ref["on"])
     refdf = pd.DataFrame(ref["rows"], columns=ref["columns"])
     values = [c for c in refdf.columns if c not in on]
-    ok = _ok(results)
+    ok = _ok(results).copy()
     present = [v for v in values if v in ok.columns]
+    ok[present] = ok[present].apply(pd.to_numeric, errors="coerce")  # None (e.g. never settled)
     ours = (ok.groupby(on, sort=False)[present].mean() if len(ok) and present
             else pd.DataFrame(columns=on + present).set_index(on))
     merged = refdf.merge(ours.reset_index(), on=on, how="left", suffixes=(f" ({label})", ""))
@@ -80,7 +81,9 @@ def side_by_side(study, results: pd.DataFrame) -> pd.DataFrame | None:
         out[v] = mine
         out[f"{v} ({label})"] = theirs
         with np.errstate(divide="ignore", invalid="ignore"):
-            rel = 100.0 * (mine.astype(float) - theirs.astype(float)) / theirs.astype(float)
+            mine_f = pd.to_numeric(mine, errors="coerce")
+            theirs_f = pd.to_numeric(theirs, errors="coerce")  # "--": the reference has none
+            rel = 100.0 * (mine_f - theirs_f) / theirs_f
         out[f"Δ {v} %"] = rel.map(lambda r: None if pd.isna(r) else f"{r:+.1f}")
     return out
 
@@ -99,7 +102,8 @@ def pivot_tables(study, results: pd.DataFrame) -> list[tuple[str, str, pd.DataFr
             if value not in ok.columns or not len(ok):
                 out.append((title, value, pd.DataFrame()))
                 continue
-            table = pd.pivot_table(ok, index=spec["index"], columns=spec.get("columns"),
+            data = ok.assign(**{value: pd.to_numeric(ok[value], errors="coerce")})
+            table = pd.pivot_table(data, index=spec["index"], columns=spec.get("columns"),
                                    values=value, aggfunc=agg, dropna=False, sort=False)
             out.append((title, value, table))
     return out
@@ -227,6 +231,24 @@ def _fig_metric(data: FigureData, x: str, y: str, hue: str | None = None, where=
     return plots.metric_lines(rows, x, y, hue, title=title)
 
 
+def _control_run(data: FigureData, where) -> tuple[pd.DataFrame, tuple[int, int], Any]:
+    row = data.select(where).iloc[0]
+    params = data.study.params
+    return data.artifact(row["key"], "trajectory"), tuple(params["control"]), params["bands"]
+
+
+def _fig_control_states(data: FigureData, where=None, title: str = "States around the "
+                        "control window"):
+    traj, window, bands = _control_run(data, where)
+    return plots.control_states(traj, window, bands, title=title)
+
+
+def _fig_control_phase(data: FigureData, where=None,
+                       title: str = "Phase plane: control on, then off"):
+    traj, window, _ = _control_run(data, where)
+    return plots.control_phase(traj, window, title=title)
+
+
 @dataclass(frozen=True)
 class FigureKind:
     """A figure a study can list: its drawing function and the options it takes."""
@@ -242,6 +264,8 @@ FIGURE_KINDS: dict[str, FigureKind] = {
     "granules": FigureKind(_fig_granules, optional=("where", "by", "title")),
     "rule-evolution": FigureKind(_fig_rules, optional=("where", "by", "title")),
     "metric": FigureKind(_fig_metric, required=("x", "y"), optional=("hue", "where", "title")),
+    "control-states": FigureKind(_fig_control_states),
+    "control-phase": FigureKind(_fig_control_phase),
 }
 
 
