@@ -6,7 +6,9 @@ the library's own failures without catching programming errors.
 
 from __future__ import annotations
 
-__all__ = ["EfuzzyError", "ValidationError", "ConfigError", "PluginNotFoundError"]
+__all__ = [
+    "EfuzzyError", "ValidationError", "ConfigError", "PluginNotFoundError", "DivergenceError",
+]
 
 
 class EfuzzyError(Exception):
@@ -26,3 +28,7 @@ class ConfigError(EfuzzyError, ValueError):
 
 class PluginNotFoundError(EfuzzyError, LookupError):
     """No plugin of that name is registered in the requested group."""
+
+
+class DivergenceError(EfuzzyError, FloatingPointError):
+    """A simulated plant's state became non-finite (the run cannot go on)."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from ._validation import as_vector, check_choice, check_int, check_range
 from .controller import PDCController
-from .errors import ValidationError
+from .errors import DivergenceError, ValidationError
 from .learner import Learner
 from .plant import Plant
 
@@ -65,12 +65,19 @@ class ClosedLoop:
         seed: int = 0,
         on_invalid: str = "raise",
     ) -> None:
+        for arg, value, kind in (("plant", plant, Plant), ("learner", learner, Learner)):
+            if not isinstance(value, kind):
+                raise ValidationError(
+                    f"{arg} must be an efuzzy {kind.__name__}, got {type(value).__name__}")
+        if controller is not None and not isinstance(controller, PDCController):
+            raise ValidationError(
+                f"controller must be a PDCController or None, got {type(controller).__name__}")
         n = plant.n_states
         self.plant, self.learner, self.controller = plant, learner, controller
         if control is None:
             self.k_on = self.k_off = -1
         else:
-            if len(control) != 2:
+            if not isinstance(control, (tuple, list)) or len(control) != 2:
                 raise ValidationError(f"control must be a pair (k_on, k_off), got {control!r}")
             self.k_on = check_int("control[0] (k_on)", control[0], 0)
             self.k_off = check_int("control[1] (k_off)", control[1], self.k_on)
@@ -126,7 +133,8 @@ class ClosedLoop:
         )
         x_next = self.plant.step(k, x, u)
         if not np.all(np.isfinite(x_next)):
-            raise FloatingPointError(f"the plant state became non-finite at k={k}: {x_next}")
+            raise DivergenceError(
+                f"the plant state x(k={k + 1}) must be finite, got {x_next}: the plant diverged")
         if self.process_noise:
             x_next = x_next + self._rng.normal(0.0, self.process_noise, x_next.shape)
         self._prev = (e, u) if valid else None

@@ -53,6 +53,9 @@ class PluginInfo:
 
 
 def _group(group: str) -> str:
+    if not isinstance(group, str):
+        raise ValidationError(f"group must be one of {', '.join(map(repr, GROUPS))}; got "
+                              f"{group!r}")
     if group not in GROUPS:
         close = difflib.get_close_matches(group, GROUPS, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""

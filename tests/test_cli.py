@@ -58,8 +58,8 @@ def test_run_prints_the_side_by_side_table_and_writes_every_output(small, tmp_pa
                  "pivot1-rmse.png", "pivot1-rules.png", "study.json", "study.toml"):
         assert (out / name).is_file(), name
     df = pd.read_csv(out / "results.csv")
-    assert list(df.columns[:8]) == ["key", "plant", "learner", "rho", "steps", "history",
-                                    "seed", "status"]
+    assert list(df.columns[:9]) == ["key", "plant", "learner", "rho", "steps", "history",
+                                    "on_invalid", "seed", "status"]
     assert {"rules", "rmse", "error", "traceback", "time_s"} <= set(df.columns)
     summary = (out / "summary.md").read_text()
     assert "# Small prediction study" in summary and "## rmse (mean)" in summary
@@ -118,6 +118,6 @@ def test_table1_study_file_is_valid():
 
     study = load(ROOT / "studies" / "table1.toml")
     assert [r.columns["rho"] for r in study.runs()] == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
-    assert study.params == {"steps": 500, "history": True}
+    assert study.params == {"steps": 500, "history": True, "on_invalid": "raise"}
     assert [f["kind"] for f in study.figures] == ["phase-portrait", "granules",
                                                   "rule-evolution"]

@@ -152,7 +152,7 @@ def test_config_has_the_experiment_contract_shape():
         "experiment": "prediction",
         "plugins": {"plant": {"name": "henon", "params": {}},
                     "learner": {"name": "ss-fbem", "params": {"rho": 0.4}}},
-        "params": {"steps": 20, "history": False},
+        "params": {"steps": 20, "history": False, "on_invalid": "raise"},
     }
 
 
@@ -161,7 +161,7 @@ def test_columns_are_bare_names_unless_ambiguous():
               '"plant.alpha" = [1.4]\n')
     cols = s.runs()[0].columns
     assert cols == {"plant": "henon", "x0": "[0.5,0.0]", "alpha": 1.4, "learner": "ss-fbem",
-                    "rho": 0.1, "steps": 20, "history": False}
+                    "rho": 0.1, "steps": 20, "history": False, "on_invalid": "raise"}
     # a name used by two sections, or a reserved one, keeps its section prefix
     config = {"plugins": {"designer": {"name": "lqr", "params": {"zeta": 1.5, "seed": 1}},
                           "solver": {"name": "scs", "params": {"zeta": 2}}},
