@@ -37,6 +37,7 @@ import numpy as np
 
 from ._validation import check_choice
 from .designer import Designer
+from .errors import ValidationError
 from .solver import Solver
 from .types import Design, RuleBase
 
@@ -88,6 +89,12 @@ class PDCController:
         fallback: str = "relax",
         unexplored: str = "nearest",
     ) -> None:
+        if not isinstance(designer, Designer):
+            raise ValidationError(
+                f"designer must be an efuzzy Designer, got {type(designer).__name__}")
+        if solver is not None and not isinstance(solver, Solver):
+            raise ValidationError(
+                f"solver must be an efuzzy Solver or None, got {type(solver).__name__}")
         self.designer = designer
         self.solver = solver
         self.fallback = check_choice("fallback", fallback, FALLBACKS)
