@@ -110,6 +110,11 @@ class LMIDesigner(Designer):
         """The rules the LMIs are written for (``CommonP(scope="all")`` widens them)."""
         return local_models(rule_base, x, rules, self.affine)
 
+    def without_input_bound(self) -> LMIDesigner:
+        """The same designer without the input LMIs (``zeta=None``): the loop's fallback when
+        a rule has no gains yet and the bounded design is infeasible."""
+        return self.clone(zeta=None)
+
     # ------------------------------------------------------------- pipeline
     def _template(self, n: int, m: int, c: int) -> TemplateProblem:
         key = (n, m, c)

@@ -3,9 +3,11 @@
 ``control.dlqr(A, B, Q, R)`` returns ``K_lqr`` for the law ``u = -K_lqr x``; efuzzy's one
 convention is ``u = K x + u0`` (eq. (controlest)), so this designer stores ``K = -K_lqr``.
 No LMI and no solver; the certificate is direct: the spectral radius of every
-``A^i + B^i K^i`` (Schur margin ``1 - rho``) and the Lyapunov decrease
-``G^T S G < S`` with the Riccati solution ``S`` -- each rule is stabilised on its own; the
-blended loop is not certified, and no input bound is guaranteed.
+``G^i = A^i + B^i K^i`` (Schur margin ``1 - rho``) and a Lyapunov matrix computed from the
+closed loop itself, ``P^i - G^iT P^i G^i = I`` with ``P^i > 0`` (the Riccati solution of
+``dlqr`` is not trusted for this: for nearly uncontrollable models it can be far off) --
+each rule is stabilised on its own; the blended loop is not certified, and no input bound is
+guaranteed.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Any
 
 import control
 import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
 
 from .._validation import as_matrix, check_choice, check_range
 from ..designer import Designer
@@ -107,7 +110,7 @@ class LQR(Designer):
             Qw, Rw = self._weights(models.n_design, models.n_inputs)
         except ValidationError as exc:
             return Design(_rules_tuple(rules), Status.ERROR, False, message=str(exc))
-        gains, riccati = [], []
+        gains = []
         for r, A, B in zip(models.rules, models.A, models.B, strict=True):
             if not _stabilisable(A, B):
                 return Design(
@@ -115,21 +118,22 @@ class LQR(Designer):
                     message=f"rule {r}: (A, B) is not stabilisable (PBH test)",
                 )
             try:
-                k_lqr, s, _ = control.dlqr(A, B, Qw, Rw)
+                k_lqr, _, _ = control.dlqr(A, B, Qw, Rw)
             except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
                 return Design(
                     models.rules, Status.ERROR, False, solver="dlqr",
                     message=f"rule {r}: dlqr failed: {type(exc).__name__}: {exc}",
                 )
             gains.append(-np.asarray(k_lqr, dtype=float))
-            riccati.append(np.asarray(s, dtype=float))
-        K, S = np.stack(gains), np.stack(riccati)
+        K = np.stack(gains)
         G = models.A + models.B @ K
         schur = float(1.0 - spectral_radius(G).max())
-        decrease = float(lyapunov_decrease(G, S, S).min())
+        P = np.stack([solve_discrete_lyapunov(g.T, np.eye(g.shape[0])) for g in G])
+        positive = bool(np.isfinite(P).all() and (np.linalg.eigvalsh(P)[:, 0] > 0).all())
+        decrease = float(lyapunov_decrease(G, P, P).min()) if positive else -np.inf
         elapsed = time.perf_counter() - t0
         extras = {
-            "claims": {"G": G, "P_now": S, "P_next": S}, "P": S, "schur_margin": schur,
+            "claims": {"G": G, "P_now": P, "P_next": P}, "P": P, "schur_margin": schur,
             "lyapunov_margin": decrease, "residual": models.residual, "design_time": elapsed,
         }
         common = {"rules": models.rules, "status": Status.OPTIMAL, "margin": schur,

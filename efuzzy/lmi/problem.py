@@ -362,6 +362,8 @@ class LMIProblem:
                     f"(n_var={n_var}, d, d); got {f0.shape} and {f.shape}"
                 )
             for label, mat in (("F0", f0), ("F", f)):
+                if not np.isfinite(mat).all():
+                    raise ValidationError(f"LMI {name!r}: {label} must be finite (no NaN or inf)")
                 if not np.allclose(mat, np.swapaxes(mat, -1, -2)):
                     raise ValidationError(f"LMI {name!r}: {label} must be symmetric")
             names.append(name)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 from abc import abstractmethod
 from collections import OrderedDict
 from collections.abc import Iterator
@@ -174,7 +175,11 @@ class CvxpyBackend(Solver):
         t0 = time.perf_counter()
         try:
             prob, y = self._parametrised(problem) if self.dpp else self._rebuilt(problem)
-            prob.solve(solver=self.solver_name, warm_start=False, **self._options())
+            with warnings.catch_warnings():  # inaccuracy is reported through the status
+                warnings.simplefilter("ignore", UserWarning)
+                # warm_start=False: cvxpy would otherwise reuse the previous solve's state
+                # and make a design depend on the designs before it
+                prob.solve(solver=self.solver_name, warm_start=False, **self._options())
         except (cp.SolverError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return Solution(
                 Status.ERROR, None, name, "exception", time.perf_counter() - t0, 0,
