@@ -64,11 +64,19 @@ class SolverChain(Solver):
         self.capabilities = caps  # the chain can do what every member can
 
     def solve(self, problem: LMIProblem) -> Solution:
-        """The first acceptable member solution (the last one tried if none is)."""
+        """The first acceptable member solution (the last one tried if none is).
+
+        A member that raises counts as a ``Status.ERROR`` member (the exception is in the
+        message) and the chain moves on: a crashing plug-in never escapes the chain.
+        """
         t0 = time.perf_counter()
         trail, last = [], None
         for member in self._members:
-            sol = member.solve(problem)
+            try:
+                sol = member.solve(problem)
+            except Exception as exc:  # noqa: BLE001 - a member that raises is a failed member
+                sol = Solution(Status.ERROR, None, member.name or type(member).__name__,
+                               "exception", 0.0, 0, f"{type(exc).__name__}: {exc}")
             last = sol
             accepted = sol.status.has_solution and (
                 not self.require_certificate or check(problem, sol.y).ok

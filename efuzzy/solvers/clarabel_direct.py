@@ -85,6 +85,14 @@ class ClarabelDirect(Solver):
         self.cache_size = check_int("cache_size", cache_size, 1)
         self._cache: OrderedDict[LMIStructure, Any] = OrderedDict()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the persistent native solvers (Clarabel's cannot be pickled); they
+        are set up again on the next solve, which with ``equilibrate=False`` gives the same
+        point bit for bit, so a resumed run replays an uninterrupted one."""
+        state = self.__dict__.copy()
+        state["_cache"] = OrderedDict()
+        return state
+
     @classmethod
     def available(cls) -> bool:
         try:
