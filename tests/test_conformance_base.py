@@ -72,10 +72,12 @@ class ForgetfulLearner(SSFBeM):
 class SilentRevisionLearner(SSFBeM):
     """Updates models without bumping their revision."""
 
-    def _rls(self, idx, *args):
-        rev = self._rev[idx].copy()
-        super()._rls(idx, *args)
-        self._rev[idx] = rev
+    def learn_one(self, x, u, x_next):
+        c = self.n_rules
+        rev = self._rev[:c].copy() if c else None
+        super().learn_one(x, u, x_next)
+        if c:
+            self._rev[:c] = rev
 
 
 def _failing(checks, expected):

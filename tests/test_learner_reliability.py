@@ -143,3 +143,17 @@ def test_forgetting_does_not_wind_up_on_an_unexciting_stream():
     _assert_spd(P, "after 20000 unexciting steps")
     assert learner.n_rules == 1 and np.trace(P[0]) <= prior_trace * (1 + 1e-12)
     np.testing.assert_allclose(learner.predict_one(origin, U0), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("trained", [False, True])
+def test_a_sample_too_large_for_a_finite_update_is_rejected_without_trace(trained):
+    learner = SSFBeM(rho=0.2)
+    if trained:
+        learn(learner, henon(50))
+    state = pickle.dumps(learner)
+    with np.errstate(over="ignore", invalid="ignore"):
+        with pytest.raises(ValidationError, match="too large for a finite RLS update"):
+            learner.learn_one([1e200, 0.0], U0, [0.0, 0.0])
+    assert pickle.dumps(learner) == state
+    learn(learner, henon(60))  # and it goes on learning
+    assert np.all(np.isfinite(learner.covariances()))

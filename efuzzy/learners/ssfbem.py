@@ -15,6 +15,7 @@ their measured Table 1 figures (``python benchmarks/learner_options.py``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -278,12 +279,15 @@ class SSFBeM(Learner):
            midpoint of the support.
         3. One RLS step (``rls_update``) on ``i*`` or on the active rules.
 
-        Invalid input raises :class:`~efuzzy.errors.ValidationError` and leaves the learner
-        unchanged.
+        Everything is computed before anything is stored: invalid input -- including a
+        sample so large that the update would overflow -- raises
+        :class:`~efuzzy.errors.ValidationError` and leaves the learner unchanged.
         """
         x, u = self._check(x, u)
         x_next = self._vector("x_next", x_next, x.shape[0])
+        before = None
         if self._n is None:
+            before = dict(self.__dict__)
             self._allocate(x.shape[0], u.shape[0])
         z = self._granulate(x)
         phi = self._regressor(x, u)
@@ -294,49 +298,64 @@ class SSFBeM(Learner):
             active = bool(inside[winner])  # the argmax is inside whenever any rule is
         else:
             s, inside, active = None, None, False
+        if not active:
+            theta, P = self._initial(x, u, target, s)
+            idx, w, shared, trace0 = None, _ONE, False, np.trace(P, axis1=1, axis2=2)
+        else:
+            if self.rls_update == "winner":
+                idx, w, shared = slice(winner, winner + 1), _ONE, False
+            else:
+                idx = np.flatnonzero(inside)
+                w, shared = self._normalised(s, inside), self.rls_update == "global"
+            theta, P, trace0 = self._theta[idx], self._P[idx], self._trace0[idx]
+        theta, P = self._rls(theta, P, trace0, phi, target, w, shared)
+        if not math.isfinite(theta.sum() + P.sum()):
+            if before is not None:
+                self.__dict__.clear()
+                self.__dict__.update(before)
+            raise ValidationError(
+                f"the sample x={x.tolist()}, u={u.tolist()}, x_next={x_next.tolist()} is too "
+                "large for a finite RLS update; scale the data or the prior (rls_covariance)"
+            )
         if active:
             np.minimum(self._lower[winner], z, out=self._lower[winner])
             np.maximum(self._upper[winner], z, out=self._upper[winner])
-            if self.rls_update == "winner":
-                self._rls(slice(winner, winner + 1), phi, target, _ONE, False)
-            else:
-                self._rls(
-                    np.flatnonzero(inside), phi, target, self._normalised(s, inside),
-                    self.rls_update == "global",
-                )
+            self._theta[idx], self._P[idx] = theta, P
+            self._rev[idx] += 1
         else:
-            new = self._create(z, x, u, target, s)
-            self._rls(slice(new, new + 1), phi, target, _ONE, False)
+            self._append(z, theta[0], P[0], trace0[0])
         self.n_samples += 1
 
-    def _create(
-        self, z: np.ndarray, x: np.ndarray, u: np.ndarray, target: np.ndarray,
-        s: np.ndarray | None,
-    ) -> int:
-        """Append a point granule at ``z`` with its initial model and covariance."""
+    def _initial(
+        self, x: np.ndarray, u: np.ndarray, target: np.ndarray, s: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(1, p, n) initial model and (1, p, p) covariance of a rule created at ``x``."""
+        nearest = None if s is None else int(np.argmax(s))
+        prior = self._prior(x, u)
+        if self.init_model == "inherit" and nearest is not None:
+            theta = self._theta[nearest].copy()
+        else:
+            theta = np.zeros((self._p, self._n))
+            if self.init_model == "paper":
+                safe = np.where(x != 0.0, x, 1.0)
+                theta[0] = np.where(x != 0.0, target / safe, target)
+        if self.init_covariance == "inherit" and nearest is not None:
+            prior = prior + self._P[nearest]
+        return theta[None], prior[None]
+
+    def _append(self, z: np.ndarray, theta: np.ndarray, P: np.ndarray, trace0: float) -> None:
+        """Store a new rule: point granule at ``z``, its model after one RLS step."""
         c = self._c
         if c == self._lower.shape[0]:
             self._grow()
         self._lower[c] = z
         self._upper[c] = z
-        prior = self._prior(x, u)
-        nearest = None if s is None else int(np.argmax(s))
-        if self.init_model == "inherit" and nearest is not None:
-            self._theta[c] = self._theta[nearest]
-        else:
-            self._theta[c] = 0.0
-            if self.init_model == "paper":
-                safe = np.where(x != 0.0, x, 1.0)
-                self._theta[c, 0] = np.where(x != 0.0, target / safe, target)
-        if self.init_covariance == "inherit" and nearest is not None:
-            self._P[c] = self._P[nearest] + prior
-        else:
-            self._P[c] = prior
-        self._trace0[c] = np.trace(self._P[c])
-        self._rev[c] = 0
+        self._theta[c] = theta
+        self._P[c] = P
+        self._trace0[c] = trace0
+        self._rev[c] = 1
         self._c = c + 1
         self.n_created += 1
-        return c
 
     def _prior(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Prior covariance ``P0`` of a rule created at ``(x, u)`` (``rls_prior``)."""
@@ -352,25 +371,25 @@ class SSFBeM(Learner):
         return self.rls_covariance * (M.T @ M)
 
     def _rls(
-        self, idx: slice | np.ndarray, phi: np.ndarray, target: np.ndarray, w: np.ndarray,
-        shared: bool,
-    ) -> None:
-        """One recursive least-squares step on the rules ``idx``, Joseph-stabilised.
+        self, theta: np.ndarray, P: np.ndarray, trace0: np.ndarray, phi: np.ndarray,
+        target: np.ndarray, w: np.ndarray, shared: bool,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One recursive least-squares step on ``r`` rules; returns new arrays, stores nothing.
 
-        Each selected rule sees the measurement ``y = h^T theta + noise`` with innovation
-        variance ``d``: for local learning (``shared=False``) ``h = phi``, ``d = lam / w +
-        phi^T P phi`` and its own error ``y - theta^T phi``; for global learning
-        (``shared=True``) ``h = w phi``, a common ``d = lam + sum_j w_j^2 phi^T P_j phi`` and
-        the common error of the blended estimate ``y - sum_j w_j theta_j^T phi``. With gain
-        ``g = P h / d``: ``theta += g e^T`` and the Joseph form
-        ``P = [(I - g h^T) P (I - g h^T)^T + r g g^T] / lam`` with ``r = d - h^T P h`` --
-        a congruence plus a positive semidefinite term, so ``P`` stays symmetric positive
-        definite in floating point. It is evaluated as two rank-one corrections,
-        ``GP = P - g (P h)^T`` then ``GP - (GP h - r g) g^T``, and symmetrised.
+        ``theta`` (r, p, n) models, ``P`` (r, p, p) covariances, ``trace0`` (r,) traces of the
+        initial covariances (windup guard). Each rule sees the measurement
+        ``y = h^T theta + noise`` with innovation variance ``d``: for local learning
+        (``shared=False``) ``h = phi``, ``d = lam / w + phi^T P phi`` and its own error
+        ``y - theta^T phi``; for global learning (``shared=True``) ``h = w phi``, a common
+        ``d = lam + sum_j w_j^2 phi^T P_j phi`` and the common error of the blended estimate
+        ``y - sum_j w_j theta_j^T phi``. With gain ``g = P h / d``: ``theta += g e^T`` and the
+        Joseph form ``P = [(I - g h^T) P (I - g h^T)^T + r g g^T] / lam`` with
+        ``r = d - h^T P h`` -- a congruence plus a positive semidefinite term, so ``P`` stays
+        symmetric positive definite in floating point. It is evaluated as two rank-one
+        corrections, ``GP = P - g (P h)^T`` then ``GP - (GP h - r g) g^T``, and symmetrised.
+        ``P`` is divided by ``lam`` only while its trace stays within ``trace0``.
         """
         lam = self.forgetting
-        P = self._P[idx]  # (r, p, p)
-        theta = self._theta[idx]  # (r, p, n)
         pred = phi @ theta  # (r, n) local estimates theta_i^T phi
         Pphi = P @ phi  # (r, p)
         quad = Pphi @ phi  # (r,) phi^T P phi
@@ -379,23 +398,21 @@ class SSFBeM(Learner):
             hPh = w * w * quad
             d = lam + hPh.sum()
             g = Ph / d
-            theta += g[:, :, None] * (target - w @ pred)
+            theta = theta + g[:, :, None] * (target - w @ pred)
             GP = P - g[:, :, None] * Ph[:, None, :]
             v = (GP @ phi) * w[:, None] - (d - hPh)[:, None] * g
         else:
             r = lam / w  # innovation variance beyond the model's: d - phi^T P phi
             g = Pphi / (r + quad)[:, None]
-            theta += g[:, :, None] * (target - pred)[:, None, :]
+            theta = theta + g[:, :, None] * (target - pred)[:, None, :]
             GP = P - g[:, :, None] * Pphi[:, None, :]
             v = GP @ phi - r[:, None] * g
         # (I - g h^T) P (I - g h^T)^T + r g g^T = GP - (GP h - r g) g^T
         P = GP - v[:, :, None] * g[:, None, :]
         if lam < 1.0:
             trace = np.trace(P, axis1=1, axis2=2)
-            P /= np.where(trace <= lam * self._trace0[idx], lam, 1.0)[:, None, None]
-        self._P[idx] = 0.5 * (P + P.transpose(0, 2, 1))
-        self._theta[idx] = theta
-        self._rev[idx] += 1
+            P /= np.where(trace <= lam * trace0, lam, 1.0)[:, None, None]
+        return theta, 0.5 * (P + P.transpose(0, 2, 1))
 
     def rule_base(self) -> RuleBase:
         """Read-only snapshot: granules, ``(a0, A, B)`` per rule and model revisions."""
