@@ -8,6 +8,7 @@
   the sample;
 * normalised activations sum to 1 whenever a rule is active (eq. (boundc));
 * with one rule the estimate is its affine model;
+* RLS equals batch least squares on the same samples (forgetting 1, large prior) to 1e-6;
 * bad input raises ValidationError and leaves the learner bit-for-bit unchanged.
 """
 
@@ -17,7 +18,7 @@ import pickle
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from efuzzy import granules
@@ -96,6 +97,37 @@ def test_structural_invariants_hold_at_every_step(stream):
             local = rb.a0[0] + rb.A[0] @ x[k + 1] + rb.B[0] @ u[k]
             np.testing.assert_allclose(learner.predict_one(x[k + 1], u[k]), local,
                                        rtol=1e-9, atol=1e-9)
+
+
+@st.composite
+def one_granule_regressions(draw):
+    """10-40 samples in a box 0.8 wide (one granule at rho = 0.9) with arbitrary targets."""
+    n = draw(st.integers(1, 3))
+    k = draw(st.integers(10, 40))
+    unit = st.floats(0.0, 1.0, allow_nan=False)
+    corner = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=n, max_size=n)))
+    x = corner + 0.8 * np.array(draw(st.lists(st.lists(unit, min_size=n, max_size=n),
+                                              min_size=k, max_size=k)))
+    y = np.array(draw(st.lists(st.lists(st.floats(-2.0, 2.0), min_size=n, max_size=n),
+                               min_size=k, max_size=k)))
+    return x, y
+
+
+@settings(max_examples=60, deadline=None)
+@given(one_granule_regressions(), st.sampled_from(["local", "isotropic"]))
+def test_rls_equals_batch_least_squares(data, prior):
+    x, y = data
+    phi = np.column_stack([np.ones(len(x)), x])
+    assume(np.linalg.cond(phi) < 1e3)
+    learner = SSFBeM(rho=0.9, rls_prior=prior, init_covariance="prior", rls_covariance=1e8,
+                     input_matrix=np.zeros((x.shape[1], 1)))
+    for xk, yk in zip(x, y, strict=True):
+        learner.learn_one(xk, [0.0], yk)
+    assert learner.n_rules == 1
+    theta = np.linalg.lstsq(phi, y, rcond=None)[0]
+    rb = learner.rule_base()
+    np.testing.assert_allclose(rb.a0[0], theta[0], atol=1e-6)
+    np.testing.assert_allclose(rb.A[0], theta[1:].T, atol=1e-6)
 
 
 def _corrupt(vector, kind, index):
