@@ -82,8 +82,11 @@ def _same_snapshot(a: RuleBase, b: RuleBase) -> bool:
 
 
 def _estimate_mode(learner: Learner, rb: RuleBase) -> str:
-    """How the learner combines its rules: ``"blend"`` (eq. outest) or ``"winner"``."""
-    return getattr(rb, "estimate", None) or getattr(learner, "estimate", "blend")
+    """How the learner combines its rules: ``"blend"`` (eq. outest) or ``"winner"``.
+
+    Read from the learner's ``estimate`` attribute, else the snapshot's, else eq. (outest).
+    """
+    return getattr(learner, "estimate", None) or getattr(rb, "estimate", None) or "blend"
 
 
 def _snapshot_estimate(rb: RuleBase, x: np.ndarray, u: np.ndarray, mode: str):
