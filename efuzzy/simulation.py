@@ -13,10 +13,13 @@ from threadpoolctl import threadpool_limits
 from . import metrics as M
 from ._validation import as_vector, check_int
 from .controller import PDCController
-from .errors import ValidationError
+from .designer import Designer
+from .errors import DivergenceError, ValidationError
+from .learner import Learner
 from .loop import ClosedLoop
 from .plants.adapters import as_plant
 from .registry import make
+from .solver import Solver
 from .study.experiments import build, experiment
 
 __all__ = ["simulate", "SimulationResult"]
@@ -104,6 +107,15 @@ def _metrics(
     return out
 
 
+def _instance(group: str, obj: Any, kind: type) -> Any:
+    """``make(group, obj)``, checked to be an instance of the group's interface."""
+    inst = make(group, obj)
+    if not isinstance(inst, kind):
+        raise ValidationError(f"{group} must be an efuzzy {kind.__name__} (instance, class or "
+                              f"registry name), got {type(inst).__name__}")
+    return inst
+
+
 def simulate(
     plant: Any,
     learner: Any,
@@ -144,36 +156,55 @@ def simulate(
     Returns
     -------
     SimulationResult
-        ``trajectory`` (pandas, one row per step) and ``metrics``; settling steps, energy and
+        ``trajectory`` (pandas, one row per step) and ``metrics``. A run whose plant state
+        becomes non-finite stops there: ``metrics["diverged_at"]`` is that step (None when the
+        run completes), and a divergence inside the window counts as never settling, with
+        infinite energy; settling steps, energy and
         input peaks are taken over the steps ``k_on <= k < k_off`` at which the controller acts
         (``settling_steps`` is None when the state is outside the band at ``k_off - 1``).
     """
     steps = check_int("steps", steps, 1)
-    plant = as_plant(plant)
-    learner = make("learner", learner)
     window = (steps, steps) if control is None else control
-    if len(window) != 2 or not (0 <= window[0] <= window[1] <= steps):
+    if not (
+        isinstance(window, (tuple, list)) and len(window) == 2
+        and all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in window)
+        and 0 <= window[0] <= window[1] <= steps
+    ):
         raise ValidationError(
             f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= steps={steps}, "
             f"got {control!r}"
         )
+    plant = as_plant(plant)
+    learner = _instance("learner", learner, Learner)
     controller = None
     if designer is not None:
-        designer = make("designer", designer)
-        solver = None if solver is None else make("solver", solver)
+        designer = _instance("designer", designer, Designer)
+        solver = None if solver is None else _instance("solver", solver, Solver)
         controller = PDCController(designer, solver, fallback, unexplored)
     if bands is not None:
         bands = as_vector("bands", bands, plant.n_states)
+        if np.any(bands < 0):
+            raise ValidationError(f"bands must be non-negative, got {bands.tolist()}")
     loop = ClosedLoop(
         plant, learner, controller, window, x0, setpoint, measurement_noise, process_noise, seed,
         on_invalid,
     )
+    records = []
+    diverged_at = None
     with threadpool_limits(1):
-        records = [loop.step() for _ in range(steps)]
+        for _ in range(steps):
+            try:
+                records.append(loop.step())
+            except DivergenceError:
+                diverged_at = loop.k
+                break
     traj = _trajectory(records, plant.n_states, plant.n_inputs, loop.setpoint)
     metrics = _metrics(
         traj, plant.n_states, plant.n_inputs, window[0], window[1], loop.setpoint, bands
     )
+    metrics["diverged_at"] = diverged_at
+    if diverged_at is not None and diverged_at < window[1]:
+        metrics.update(settling_steps=None, energy=float("inf"), final_error=float("inf"))
     return SimulationResult(traj, metrics, loop)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from .. import plots
-from ..errors import ConfigError, EfuzzyError
+from ..errors import EfuzzyError
 
 __all__ = ["FIGURE_KINDS", "FigureKind", "check_figure", "markdown_table", "side_by_side",
            "pivot_tables", "main_table", "summary", "write_outputs", "report"]
@@ -41,9 +41,11 @@ def markdown_table(df: pd.DataFrame, index: bool = False) -> str:
     """A GitHub-flavoured Markdown table (missing values as ``--``)."""
     if index:
         df = df.reset_index()
-    header = [str(c) for c in df.columns]
+    header = [" / ".join(_fmt(p) for p in c if p != "") if isinstance(c, tuple) else str(c)
+              for c in df.columns]
     rows = [[_fmt(v) for v in row] for row in df.itertuples(index=False, name=None)]
     widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+
     def line(cells: list[str]) -> str:
         return "| " + " | ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True)) + " |"
 
@@ -88,11 +90,21 @@ def side_by_side(study, results: pd.DataFrame) -> pd.DataFrame | None:
     return out
 
 
+def _where(rows: pd.DataFrame, where: Mapping[str, Any] | None) -> pd.DataFrame:
+    """Rows whose columns match ``where`` (column -> value, or list of values)."""
+    for col, want in (where or {}).items():
+        rows = rows[rows[col].isin(want if isinstance(want, list) else [want])]
+    return rows
+
+
 def pivot_tables(study, results: pd.DataFrame) -> list[tuple[str, str, pd.DataFrame]]:
-    """``(title, values, table)`` for each ``[[report.pivot]]`` and each of its value columns."""
-    ok = _ok(results)
+    """``(title, values, table)`` for each ``[[report.pivot]]`` and each of its value columns.
+
+    A pivot's optional ``where`` (column -> value or list) restricts it to matching runs.
+    """
     out = []
     for spec in study.pivots:
+        ok = _where(_ok(results), spec.get("where"))
         values = spec["values"] if isinstance(spec["values"], list) else [spec["values"]]
         for value in values:
             agg = spec.get("aggfunc", "mean")
@@ -166,11 +178,7 @@ class FigureData:
 
     def select(self, where: Mapping[str, Any] | None = None) -> pd.DataFrame:
         """Successful runs matching ``where`` (column -> value or list), first seed only."""
-        rows = _ok(self.results)
-        for col, want in (where or {}).items():
-            if col not in rows.columns:
-                raise ConfigError(f"figure 'where' column {col!r} is not a result column")
-            rows = rows[rows[col].isin(want if isinstance(want, list) else [want])]
+        rows = _where(_ok(self.results), where)
         rows = rows[rows["seed"] == rows["seed"].min()] if len(rows) else rows
         if not len(rows):
             raise EfuzzyError(f"no successful run matches where={dict(where or {})}")
@@ -322,7 +330,7 @@ def write_outputs(study, store):
                 title = f"{title}: {value}" if title and len(values) > 1 else title
                 _draw(f"pivot{i + 1}-{value}.png",
                       lambda v=value, x=index, s=spec, t=title: _fig_metric(
-                          data, x, v, s.get("columns"), title=t),
+                          data, x, v, s.get("columns"), where=s.get("where"), title=t),
                       out, files, notes)
     text = summary(study, results, notes)
     (out / "summary.md").write_text(text)

@@ -36,7 +36,7 @@ _TOP = ("name", "title", "description", "experiment", "seeds", "repetitions", "p
 _PLUGIN_KEYS = ("name", "params")
 _REFERENCE_KEYS = ("label", "source", "on", "columns", "rows")
 _REPORT_KEYS = ("pivot",)
-_PIVOT_KEYS = ("title", "index", "columns", "values", "aggfunc", "plot")
+_PIVOT_KEYS = ("title", "index", "columns", "values", "aggfunc", "plot", "where")
 AGGFUNCS = ("mean", "median", "min", "max", "std", "count", "first")
 
 
@@ -206,6 +206,7 @@ class Study:
             where = f"[[report.pivot]] #{i + 1}:"
             problems += bad(f"{where} 'index'", pivot["index"])
             problems += bad(f"{where} 'columns'", pivot.get("columns"))
+            problems += bad(f"{where} 'where'", pivot.get("where", {}))
         for i, fig in enumerate(self.figures):
             where = f"[[figures]] #{i + 1}:"
             problems += bad(f"{where} 'where'", fig.get("where", {}))
