@@ -59,3 +59,9 @@ def test_defaults_and_registry():
 def test_bad_parameters_raise_naming_them(kwargs, name):
     with pytest.raises(ValidationError, match=name):
         Henon(**kwargs)
+
+
+def test_the_origin_is_held_by_a_constant_input():
+    plant = Henon()
+    assert plant.equilibrium.tolist() == [0.0, 0.0]
+    np.testing.assert_array_equal(plant.step(0, plant.equilibrium, np.array([-1.0])), [0, 0])

@@ -19,7 +19,9 @@ class Henon(Plant):
         x2(k+1) = beta x1(k)
 
     With ``u = 0`` this is eq. (hen1); for alpha = 1.4, beta = 0.3 the orbit from [1, 0] is
-    chaotic, with fixed points [0.6314, 0.1894] and [-1.1314, -0.3394].
+    chaotic, with fixed points [0.6314, 0.1894] and [-1.1314, -0.3394] (:meth:`fixed_points`).
+    :attr:`equilibrium` is the origin, the paper's control target (section 4.1), held by
+    ``u* = -1``.
 
     Parameters
     ----------
