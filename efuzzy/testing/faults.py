@@ -35,7 +35,7 @@ from ..types import Design, RuleBase, Solution, Status
 
 __all__ = [
     "SOLVER_FAULTS", "SENSOR_FAULTS", "SolverFault", "FaultySolver", "SensorFaults",
-    "DesignRecord", "AuditingDesigner", "Audit", "audit",
+    "DesignRecord", "AuditingDesigner", "Audit", "audit", "fault_campaign_run",
 ]
 
 #: Faults :class:`FaultySolver` injects.
@@ -344,6 +344,7 @@ def audit(
     fallback: str = "relax",
     unexplored: str = "nearest",
     setpoint: Any = None,
+    window: tuple[int, int] | None = None,
     tol: float = 1e-9,
 ) -> Audit:
     """Re-verify a closed-loop run from its trajectory and its designer's log alone.
@@ -356,6 +357,8 @@ def audit(
         it replays the stream to rebuild the rule base of every step.
     fallback, unexplored : the controller's policies (:mod:`efuzzy.controller`).
     setpoint : the run's setpoint (default origin).
+    window : the run's control window ``(k_on, k_off)``; default: the steps whose design
+        status is not ``"off"`` (which leaves out skipped samples inside the window).
     tol : relative tolerance of the input comparison and of the input bound.
 
     Notes
@@ -377,8 +380,11 @@ def audit(
     u0: dict[int, np.ndarray] = {}
     queue = list(log)
     expected = np.zeros(m)
+    inside = status != "off"
+    if window is not None:
+        inside = (np.arange(len(status)) >= window[0]) & (np.arange(len(status)) < window[1])
     for k, rb in enumerate(_replay(learner, e, U, valid)):
-        if status[k] == "off":
+        if not inside[k]:
             continue
         if valid[k]:
             while (status[k] in ("certified", "relaxed", "failed") and queue
@@ -428,3 +434,57 @@ def _pdc(rb: RuleBase, x: np.ndarray, K: dict, u0: dict, fallback: str, unexplor
 def _same(a: RuleBase, b: RuleBase) -> bool:
     return all(np.array_equal(getattr(a, f), getattr(b, f))
                for f in ("lower", "upper", "a0", "A", "B", "revision"))
+
+
+# ---------------------------------------------------------------------------- campaign
+def fault_campaign_run(
+    seed: int,
+    rate: float,
+    *,
+    designer: Any = "fuzzy-lyapunov",
+    members: Sequence[Any] = ("clarabel-direct", "clarabel-direct"),
+    faults: Sequence[str] = SOLVER_FAULTS,
+    sensor_rate: float = 0.0,
+    rho: float = 0.3,
+    steps: int = 580,
+    control: tuple[int, int] = (500, 580),
+    fallback: str = "relax",
+) -> dict[str, Any]:
+    """One audited closed-loop run of the Henon map with faulty solvers (and sensors).
+
+    The designer gets a :class:`~efuzzy.solvers.chain.SolverChain` whose members are each
+    wrapped in a :class:`FaultySolver` (seeds ``seed, seed + 1, ...``, fault ``rate``); with
+    ``sensor_rate > 0`` the plant's measurements are dropped by :class:`SensorFaults` and
+    skipped by the loop. The run is then audited (:func:`audit`).
+
+    Returns
+    -------
+    dict
+        ``injected`` (solver faults, total), ``injected_<kind>``, ``sensor_faults``,
+        ``designs``, ``certified``, ``verified``, ``rejected``, ``control_steps``,
+        ``uncertified_applied``, ``failed_steps`` and ``settling_steps``.
+    """
+    from ..simulation import simulate
+    from ..solvers.chain import SolverChain
+
+    learner = registry.make("learner", "ss-fbem", rho=rho)
+    replay = learner.clone()
+    audited = AuditingDesigner(designer)
+    faulty = [FaultySolver(s, rate=rate, faults=faults, seed=seed + i)
+              for i, s in enumerate(members)]
+    plant = SensorFaults("henon", rate=sensor_rate, seed=seed)
+    res = simulate(plant, learner, audited, SolverChain(faulty), steps=steps, control=control,
+                   fallback=fallback, on_invalid="skip" if sensor_rate else "raise")
+    report = audit(res.trajectory, audited.log, replay, fallback=fallback, window=control)
+    injected: Counter[str] = sum((f.injected for f in faulty), Counter())
+    status = res.trajectory["design"]
+    return {
+        "seed": seed, "rate": rate, "injected": sum(injected.values()),
+        **{f"injected_{k}": injected[k] for k in SOLVER_FAULTS},
+        "sensor_faults": int(res.trajectory["skipped"].sum()),
+        "designs": report.designs, "certified": report.certified, "verified": report.verified,
+        "rejected": len(report.rejected), "control_steps": report.control_steps,
+        "uncertified_applied": report.uncertified_applied,
+        "failed_steps": int((status == "failed").sum()),
+        "settling_steps": res.metrics["settling_steps"],
+    }
