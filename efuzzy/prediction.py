@@ -131,7 +131,7 @@ class _History:
         self.flush()
         if self._writer is not None and self._writer is not True:
             self._writer.close()
-        if self.target is not None:
+        if self.target is not None or not self._chunks:
             return None
         return self._chunks[0] if len(self._chunks) == 1 else pd.concat(
             self._chunks, ignore_index=True)
