@@ -97,6 +97,20 @@ def _where(rows: pd.DataFrame, where: Mapping[str, Any] | None) -> pd.DataFrame:
     return rows
 
 
+def _observed(table: pd.DataFrame, data: pd.DataFrame, index: Any, columns: Any) -> pd.DataFrame:
+    """Drop the index/column combinations of a pivot that no run has (keep all-NaN ones)."""
+    def keys(names: Any) -> pd.Index | None:
+        if names is None:
+            return None
+        names = [names] if isinstance(names, str) else list(names)
+        return pd.MultiIndex.from_frame(data[names]) if len(names) > 1 else pd.Index(
+            data[names[0]])
+
+    rows, cols = keys(index), keys(columns)
+    table = table[table.index.isin(rows)]
+    return table if cols is None else table.loc[:, table.columns.isin(cols)]
+
+
 def pivot_tables(study, results: pd.DataFrame) -> list[tuple[str, str, pd.DataFrame]]:
     """``(title, values, table)`` for each ``[[report.pivot]]`` and each of its value columns.
 
@@ -117,6 +131,7 @@ def pivot_tables(study, results: pd.DataFrame) -> list[tuple[str, str, pd.DataFr
             data = ok.assign(**{value: pd.to_numeric(ok[value], errors="coerce")})
             table = pd.pivot_table(data, index=spec["index"], columns=spec.get("columns"),
                                    values=value, aggfunc=agg, dropna=False, sort=False)
+            table = _observed(table, data, spec["index"], spec.get("columns"))
             out.append((title, value, table))
     return out
 
