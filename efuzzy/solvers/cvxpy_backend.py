@@ -100,6 +100,13 @@ class CvxpyBackend(Solver):
         self.cache_size = check_int("cache_size", cache_size, 1)
         self._cache: OrderedDict[LMIStructure, tuple] = OrderedDict()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the parametrised problems (cvxpy keeps native solver objects in
+        them that cannot be pickled); they are rebuilt on the next solve."""
+        state = self.__dict__.copy()
+        state["_cache"] = OrderedDict()
+        return state
+
     @classmethod
     def available(cls) -> bool:
         try:
