@@ -74,12 +74,17 @@ def test_relax_fallback_designs_without_input_bound():
     assert ctl.has_gains(np.array([0, 1])).all()
 
 
-def test_no_active_rule_is_reported_and_gives_zero_input():
+def test_unexplored_state_uses_the_nearest_rule_or_zero_input():
     rb = two_rule_base()
-    far = np.array([5.0, 5.0])
-    ctl = PDCController(FixedGains())
-    assert ctl.update(rb, far).status == "no-active-rule"
-    np.testing.assert_array_equal(ctl.control(rb, far)[0], [0.0])
+    far = np.array([0.5, 0.05])  # right of both granules, outside every expansion region
+    assert rb.active(far).size == 0 and rb.nearest(far) == 1
+    designer = FixedGains(K=((-0.4, 0.0),), u0=(-0.8,))
+    nearest = PDCController(designer, unexplored="nearest")
+    assert nearest.update(rb, far).status == "certified" and designer.calls == [(1,)]
+    np.testing.assert_allclose(nearest.control(rb, far)[0], [-0.4 * 0.5 - 0.8])
+    zero = PDCController(FixedGains(), unexplored="zero")
+    assert zero.update(rb, far).status == "no-active-rule"
+    np.testing.assert_array_equal(zero.control(rb, far)[0], [0.0])
 
 
 def test_unknown_fallback_is_rejected_with_choices():
