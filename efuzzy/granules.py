@@ -34,7 +34,10 @@ def evaluate(
     s : (c,) float
         ``S(z, M^i)``, eq. (sss).
     inside : (c,) bool
-        Whether ``z`` lies in the expansion region ``E^i``, eq. (exp).
+        Whether ``z`` lies in the expansion region ``E^i``, eq. (exp), tested as
+        ``z - L >= -rho`` and ``z - l <= rho``: stretching the support to such a ``z`` gives
+        a width ``L - z = -(z - L)`` or ``z - l`` of at most ``rho`` exactly in floating
+        point (the form ``z >= L - rho`` can exceed it by a rounding error).
     """
     dl = z - lower
     du = z - upper
@@ -49,7 +52,8 @@ def in_expansion_region(
 ) -> np.ndarray:
     """Whether ``z`` lies in the expansion region of each granule, eq. (exp).
 
-    ``E^i_psi = [L^i_psi - rho, l^i_psi + rho]`` in every dimension psi.
+    ``E^i_psi = [L^i_psi - rho, l^i_psi + rho]`` in every dimension psi, tested as
+    ``z - L >= -rho`` and ``z - l <= rho`` (see :func:`evaluate`).
 
     Returns
     -------

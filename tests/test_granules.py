@@ -83,8 +83,13 @@ def test_fused_evaluation_matches_the_literal_equations(data):
     upper = lower + widths
     s, inside = granules.evaluate(z, lower, upper, rho)
     np.testing.assert_allclose(s, _literal_similarity(z, lower, upper), atol=1e-12)
-    literal_inside = np.all((z >= upper - rho) & (z <= lower + rho), axis=1)
+    # E = [L - rho, l + rho], tested as z - L >= -rho and z - l <= rho: in floating point
+    # this (not z >= L - rho) is what keeps L - l <= rho exact after an update
+    literal_inside = np.all((z - upper >= -rho) & (z - lower <= rho), axis=1)
     assert inside.tolist() == literal_inside.tolist()
+    near = np.all((z >= upper - rho - 1e-12) & (z <= lower + rho + 1e-12), axis=1)
+    far = np.all((z >= upper - rho + 1e-12) & (z <= lower + rho - 1e-12), axis=1)
+    assert np.all(inside <= near) and np.all(far <= inside)
     mu, mu_r = granules.activations(z, lower, upper, rho)
     # a granule no wider than rho gives S >= 1 - rho > 0 inside its expansion region
     assert np.all(mu[inside] >= 1.0 - rho - 1e-12) and np.all(mu[~inside] == 0.0)
