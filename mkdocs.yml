@@ -28,7 +28,11 @@ theme:
 nav:
   - Home: index.md
   - Architecture: architecture.md
-  - Paper notes: paper-notes.md
+  - Paper notes:
+      - paper-notes.md
+      - Learner: notes/learner.md
+      - LMI side: notes/lmi.md
+      - Study runner: notes/study.md
   - Studies: studies.md
   - Performance: performance.md
   - Reliability: reliability.md
