@@ -200,3 +200,19 @@ def test_registry_makes_every_designer_with_its_params():
         d = efuzzy.make("designer", name)
         assert isinstance(d, cls)
         assert d.clone().get_params() == d.get_params()
+
+
+@pytest.mark.parametrize("cls", LMI_DESIGNERS)
+def test_reuse_keeps_a_previous_point_only_while_it_still_certifies(cls):
+    d = cls(reuse=True)
+    rb = henon_rule_base()
+    first = d.design(rb, X, np.array([0]))
+    again = d.design(rb, X * 1.01, np.array([0]))
+    assert first.certified and again.certified and again.extras["reused"]
+    assert again.solve_time == 0.0
+    np.testing.assert_array_equal(again.K, first.K)
+    # a model the old gains cannot stabilise forces a new solve
+    moved = rule_base(rb.A + np.array([[[2.0, 0.0], [0.0, 0.0]]]), rb.B, rb.a0)
+    fresh = d.design(moved, X, np.array([0]))
+    assert fresh.certified and not fresh.extras["reused"] and fresh.solve_time > 0
+    assert not cls().design(rb, X, np.array([0])).extras["reused"]

@@ -27,10 +27,10 @@ from .. import registry
 from .._validation import check_choice, check_range
 from ..designer import Designer
 from ..errors import ValidationError
-from ..lmi import LMIProblem, TemplateProblem
-from ..lmi.certificate import check, lyapunov_decrease, spectral_radius
+from ..lmi import LMIProblem, LMIStructure, TemplateProblem
+from ..lmi.certificate import Certificate, check, lyapunov_decrease, spectral_radius
 from ..solver import Solver
-from ..types import Design, RuleBase, Status
+from ..types import Design, RuleBase, Solution, Status
 from ._models import AFFINE_MODES, LocalModels, local_models
 
 __all__ = ["LMIDesigner", "INPUT_MODES", "DEFAULT_SOLVER"]
@@ -49,8 +49,8 @@ def _rules_tuple(rules: Any) -> tuple[int, ...]:
 class LMIDesigner(Designer):
     """Base of the LMI designers (see the module docstring for the pipeline).
 
-    Parameters shared by every LMI designer
-    ---------------------------------------
+    Parameters
+    ----------
     zeta : float > 0 or None
         Input bound of eq. (LMIxxxx); None leaves the input LMIs out (the design then
         records ``input_bound=False``).
@@ -63,6 +63,10 @@ class LMIDesigner(Designer):
     margin : float >= 0
         Strictness: every LMI block must satisfy ``F(y) >= margin I`` by its eigenvalues
         (solvers are asked for ``10 margin``).
+    reuse : bool
+        Before solving, check whether the last certified point for the same rules still
+        certifies the new problem (updated models, current state); if so, keep it and skip
+        the solve (``extras["reused"]``). Off by default: the paper redesigns every time.
     """
 
     needs_solver = True
@@ -73,13 +77,16 @@ class LMIDesigner(Designer):
         input_mode: str = "linear",
         affine: str = "offset",
         margin: float = 1e-6,
+        reuse: bool = False,
     ) -> None:
         self.zeta = None if zeta is None else check_range("zeta", zeta, 0.0, low_open=True)
         self.input_mode = check_choice("input_mode", input_mode, INPUT_MODES)
         self.affine = check_choice("affine", affine, AFFINE_MODES)
         self.margin = check_range("margin", margin, 0.0, 1.0)
+        self.reuse = bool(reuse)
         self._templates: dict[tuple, TemplateProblem] = {}
         self._solvers: dict[str, Solver] = {}
+        self._last: dict[tuple[int, ...], tuple[LMIStructure, Solution]] = {}
 
     # ------------------------------------------------------------ subclass API
     @abstractmethod
@@ -163,6 +170,21 @@ class LMIDesigner(Designer):
             inst = self._solvers[name] = registry.make("solver", name)
         return inst
 
+    def _reused(
+        self, problem: LMIProblem, rules: tuple[int, ...]
+    ) -> tuple[Solution, Certificate] | None:
+        """The last certified point for ``rules`` and its certificate, if it certifies
+        ``problem`` too."""
+        last = self._last.get(rules) if self.reuse else None
+        if last is None or last[0] is not problem.structure:
+            return None
+        cert = check(problem, last[1].y)
+        if not cert.ok:
+            return None
+        sol = Solution(Status.OPTIMAL, last[1].y, last[1].solver, "reused", 0.0, 0,
+                       "the previous certified point still certifies")
+        return sol, cert
+
     def design(
         self,
         rule_base: RuleBase,
@@ -194,7 +216,8 @@ class LMIDesigner(Designer):
                     f"||u0|| >= zeta (input_mode='total')"
                 ),
             )
-        sol = backend.solve(problem)
+        reused = self._reused(problem, models.rules)
+        sol, cert = reused if reused is not None else (backend.solve(problem), None)
         common.update(solve_time=sol.solve_time, solver=sol.solver)
         if not sol.status.has_solution:
             return Design(
@@ -202,7 +225,7 @@ class LMIDesigner(Designer):
                 message=f"{sol.solver}: {sol.status.value} ({sol.native_status})"
                 + (f": {sol.message}" if sol.message else ""),
             )
-        cert = check(problem, sol.y)
+        cert = cert or check(problem, sol.y)
         if not cert.ok:
             return Design(
                 **common, status=sol.status, certified=False, margin=cert.worst,
@@ -232,6 +255,9 @@ class LMIDesigner(Designer):
         else:
             u0, k = models.u0, k_design
         extras["design_time"] = time.perf_counter() - t0
+        extras["reused"] = reused is not None
+        if self.reuse:
+            self._last[models.rules] = (problem.structure, sol)
         return Design(
             **common, status=sol.status, certified=True, K=k, u0=u0, margin=cert.worst,
             input_bound=self.zeta is not None, extras=extras,

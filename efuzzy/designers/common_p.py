@@ -36,7 +36,7 @@ class CommonP(LMIDesigner):
 
     Parameters
     ----------
-    zeta, input_mode, affine, margin
+    zeta, input_mode, affine, margin, reuse
         As for every LMI designer (:class:`efuzzy.designers._lmi.LMIDesigner`).
     scope : {"active", "all"}
         Write the conditions for the rules asked for (the active ones) or for every rule of
@@ -50,9 +50,12 @@ class CommonP(LMIDesigner):
         input_mode: str = "linear",
         affine: str = "offset",
         margin: float = 1e-6,
+        reuse: bool = False,
         scope: str = "active",
     ) -> None:
-        super().__init__(zeta=zeta, input_mode=input_mode, affine=affine, margin=margin)
+        super().__init__(
+            zeta=zeta, input_mode=input_mode, affine=affine, margin=margin, reuse=reuse
+        )
         self.scope = check_choice("scope", scope, SCOPES)
 
     def _models(self, rule_base: RuleBase, x: Any, rules: Any) -> LocalModels:

@@ -33,7 +33,7 @@ class FengRelaxed(LMIDesigner):
 
     Parameters
     ----------
-    zeta, input_mode, affine, margin
+    zeta, input_mode, affine, margin, reuse
         As for every LMI designer (:class:`efuzzy.designers._lmi.LMIDesigner`).
     """
 

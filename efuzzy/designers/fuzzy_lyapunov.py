@@ -41,7 +41,7 @@ class FuzzyLyapunov(LMIDesigner):
 
     Parameters
     ----------
-    zeta, input_mode, affine, margin
+    zeta, input_mode, affine, margin, reuse
         As for every LMI designer (:class:`efuzzy.designers._lmi.LMIDesigner`).
     pairs : {"all", "diagonal"}
         Index pairs ``(i, j)`` of (LMI1) and of the second (LMIxxxx) block: every
@@ -54,9 +54,12 @@ class FuzzyLyapunov(LMIDesigner):
         input_mode: str = "linear",
         affine: str = "offset",
         margin: float = 1e-6,
+        reuse: bool = False,
         pairs: str = "all",
     ) -> None:
-        super().__init__(zeta=zeta, input_mode=input_mode, affine=affine, margin=margin)
+        super().__init__(
+            zeta=zeta, input_mode=input_mode, affine=affine, margin=margin, reuse=reuse
+        )
         self.pairs = check_choice("pairs", pairs, PAIRS)
 
     def _pairs(self, c: int) -> np.ndarray:
