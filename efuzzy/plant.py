@@ -9,9 +9,11 @@ next state). Any ``control.NonlinearIOSystem`` with ``dt=True``, or a discrete
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
+from ._validation import as_vector
 from .base import Component
 
 __all__ = ["Plant"]
@@ -27,11 +29,19 @@ class Plant(Component, ABC):
 
     n_states: int
     n_inputs: int
+    _x0: tuple[float, ...] | None = None
 
     @property
     def x0(self) -> np.ndarray:
-        """Default initial state."""
-        return np.zeros(self.n_states)
+        """Default initial state (a fresh copy; zeros unless the plant sets one)."""
+        return np.zeros(self.n_states) if self._x0 is None else np.array(self._x0)
+
+    @x0.setter
+    def x0(self, value: Any) -> None:
+        """Set the default initial state, validated as a finite vector of ``n_states``."""
+        self._x0 = None if value is None else tuple(
+            as_vector("x0", value, self.n_states).tolist()
+        )
 
     @property
     def equilibrium(self) -> np.ndarray:

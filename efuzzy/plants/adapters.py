@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_vector
 from ..errors import ValidationError
 from ..plant import Plant
 
@@ -45,15 +44,7 @@ class IOSystemPlant(Plant):
         self.n_states = int(system.nstates)
         self.n_inputs = int(system.ninputs)
         self.params = params
-        self.x0 = None if x0 is None else tuple(as_vector("x0", x0, self.n_states).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.zeros(self.n_states) if self._x0 is None else np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Any) -> None:
-        self._x0 = value
+        self.x0 = x0
 
     def get_params(self) -> dict[str, Any]:
         return {"system": self.system, "x0": self._x0, "params": self.params}

@@ -6,7 +6,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from .._validation import as_vector, check_range
+from .._validation import check_range
 from ..plant import Plant
 
 __all__ = ["Henon"]
@@ -37,15 +37,7 @@ class Henon(Plant):
     ) -> None:
         self.alpha = check_range("alpha", alpha)
         self.beta = check_range("beta", beta)
-        self.x0 = tuple(as_vector("x0", x0, 2).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Sequence[float]) -> None:
-        self._x0 = tuple(value)
+        self.x0 = x0
 
     def fixed_points(self) -> np.ndarray:
         """(2, 2) fixed points of the unforced map, one per row."""

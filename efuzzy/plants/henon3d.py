@@ -6,7 +6,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from .._validation import as_vector, check_range
+from .._validation import check_range
 from ..plant import Plant
 
 __all__ = ["Henon3D"]
@@ -48,15 +48,7 @@ class Henon3D(Plant):
     ) -> None:
         self.a = check_range("a", a, 0.0, low_open=True)
         self.b = check_range("b", b)
-        self.x0 = tuple(as_vector("x0", x0, 3).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Sequence[float]) -> None:
-        self._x0 = tuple(value)
+        self.x0 = x0
 
     def fixed_points(self) -> np.ndarray:
         """(2, 3) fixed points of the unforced map, one per row, the positive one first."""

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_vector, check_int, check_range
+from .._validation import check_int, check_range
 from ..errors import ValidationError
 from ..plant import Plant
 
@@ -140,15 +140,7 @@ class TimeVaryingHenon(Plant):
         self._gain = _Breakpoints("input_gain", input_gain, positive=True)
         self.alpha, self.beta = self._alpha.spec, self._beta.spec
         self.constant, self.input_gain = self._constant.spec, self._gain.spec
-        self.x0 = tuple(as_vector("x0", x0, 2).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Sequence[float]) -> None:
-        self._x0 = tuple(value)
+        self.x0 = x0
 
     def parameters_at(self, k: int) -> dict[str, float]:
         """The coefficients ``alpha, beta, constant, input_gain`` in force at step ``k``."""

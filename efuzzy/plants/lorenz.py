@@ -7,7 +7,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from .._validation import as_vector, check_int, check_range
+from .._validation import check_int, check_range
 from ..plant import Plant
 
 __all__ = ["Lorenz"]
@@ -66,15 +66,7 @@ class Lorenz(Plant):
         self.b = check_range("b", b, 0.0, low_open=True)
         self.dt = check_range("dt", dt, 0.0, low_open=True)
         self.substeps = check_int("substeps", substeps, low=1)
-        self.x0 = tuple(as_vector("x0", x0, 3).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Sequence[float]) -> None:
-        self._x0 = tuple(value)
+        self.x0 = x0
 
     def equilibria(self) -> np.ndarray:
         """(3, 3) equilibria of the unforced system, one per row: ``C+``, ``C-``, origin.

@@ -6,7 +6,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from .._validation import as_vector, check_range
+from .._validation import check_range
 from ..errors import ValidationError
 from ..plant import Plant
 
@@ -52,15 +52,7 @@ class Lozi(Plant):
                 f"b must be < 1 + a = {1.0 + self.a:g} so that the map has a fixed point with "
                 f"x1 > 0; got b={b!r}"
             )
-        self.x0 = tuple(as_vector("x0", x0, 2).tolist())
-
-    @property
-    def x0(self) -> np.ndarray:  # type: ignore[override]
-        return np.array(self._x0)
-
-    @x0.setter
-    def x0(self, value: Sequence[float]) -> None:
-        self._x0 = tuple(value)
+        self.x0 = x0
 
     def fixed_points(self) -> np.ndarray:
         """Fixed points of the unforced map, one per row, the one with ``x1 > 0`` first."""
