@@ -268,8 +268,15 @@ def granule_table(rule_base: RuleBase) -> pd.DataFrame:
     return pd.DataFrame(columns)
 
 
+def _validate(params: Mapping[str, Any]) -> None:
+    """Bad experiment parameters, found when the study is loaded (the checks of
+    :func:`predict_stream`)."""
+    check_int("steps", params["steps"], 1)
+    check_choice("on_invalid", params["on_invalid"], ON_INVALID)
+
+
 @experiment(plugins=("plant", "learner"),
-            params={"steps": 500, "history": False, "on_invalid": "raise"})
+            params={"steps": 500, "history": False, "on_invalid": "raise"}, validate=_validate)
 def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
     """Study experiment ``"prediction"``: Table 1's ``rules`` and ``rmse`` for one config.
 

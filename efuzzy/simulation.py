@@ -11,12 +11,12 @@ import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from . import metrics as M
-from ._validation import as_vector, check_int
-from .controller import PDCController
+from ._validation import as_vector, check_choice, check_int, check_range
+from .controller import FALLBACKS, UNEXPLORED, PDCController
 from .designer import Designer
 from .errors import DivergenceError, ValidationError
 from .learner import Learner
-from .loop import ClosedLoop
+from .loop import ON_INVALID, ClosedLoop
 from .plants.adapters import as_plant
 from .registry import make
 from .solver import Solver
@@ -107,6 +107,21 @@ def _metrics(
     return out
 
 
+def _window(steps: int, control: Any) -> tuple[int, int]:
+    """The control window ``(k_on, k_off)``, checked to lie inside the run."""
+    window = (steps, steps) if control is None else control
+    if not (
+        isinstance(window, (tuple, list)) and len(window) == 2
+        and all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in window)
+        and 0 <= window[0] <= window[1] <= steps
+    ):
+        raise ValidationError(
+            f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= steps={steps}, "
+            f"got {control!r}"
+        )
+    return int(window[0]), int(window[1])
+
+
 def _instance(group: str, obj: Any, kind: type) -> Any:
     """``make(group, obj)``, checked to be an instance of the group's interface."""
     inst = make(group, obj)
@@ -164,16 +179,7 @@ def simulate(
         (``settling_steps`` is None when the state is outside the band at ``k_off - 1``).
     """
     steps = check_int("steps", steps, 1)
-    window = (steps, steps) if control is None else control
-    if not (
-        isinstance(window, (tuple, list)) and len(window) == 2
-        and all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in window)
-        and 0 <= window[0] <= window[1] <= steps
-    ):
-        raise ValidationError(
-            f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= steps={steps}, "
-            f"got {control!r}"
-        )
+    window = _window(steps, control)
     plant = as_plant(plant)
     learner = _instance("learner", learner, Learner)
     controller = None
@@ -208,7 +214,23 @@ def simulate(
     return SimulationResult(traj, metrics, loop)
 
 
+def _validate(p: Mapping[str, Any]) -> None:
+    """Bad experiment parameters, found when the study is loaded (the checks of
+    :func:`simulate` and :class:`~efuzzy.loop.ClosedLoop` that need no plug-in)."""
+    _window(check_int("steps", p["steps"], 1), p["control"])
+    check_choice("fallback", p["fallback"], FALLBACKS)
+    check_choice("unexplored", p["unexplored"], UNEXPLORED)
+    check_choice("on_invalid", p["on_invalid"], ON_INVALID)
+    for name in ("measurement_noise", "process_noise"):
+        check_range(name, p[name], 0.0)
+    vectors = {name: as_vector(name, p[name]) for name in ("bands", "setpoint", "x0")
+               if p[name] is not None}
+    if "bands" in vectors and np.any(vectors["bands"] < 0):
+        raise ValidationError(f"bands must be non-negative, got {p['bands']}")
+
+
 @experiment(
+    validate=_validate,
     plugins=("plant", "learner"),
     optional=("designer", "solver"),
     params={

@@ -61,12 +61,16 @@ class ExperimentSpec:
     optional : plug-in groups it uses when given.
     params : the experiment's own parameters and their defaults; a value given in a study
         must have the default's type (an int is accepted for a float; ``None`` accepts any).
+    validate : optional ``validate(params)`` raising
+        :class:`~efuzzy.errors.ValidationError` for a bad value (a range, a window outside
+        the run); the study loader calls it for every configuration of the grid.
     """
 
     func: ExperimentFn
     plugins: tuple[str, ...]
     optional: tuple[str, ...] = ()
     params: Mapping[str, Any] = field(default_factory=dict)
+    validate: Callable[[Mapping[str, Any]], None] | None = None
 
     @property
     def groups(self) -> tuple[str, ...]:
@@ -96,12 +100,13 @@ class ExperimentSpec:
 def experiment(
     *, plugins: tuple[str, ...], optional: tuple[str, ...] = (),
     params: Mapping[str, Any] | None = None,
+    validate: Callable[[Mapping[str, Any]], None] | None = None,
 ) -> Callable[[ExperimentFn], ExperimentFn]:
     """Declare a function an experiment kind (see the module docstring for the contract)."""
 
     def decorate(func: ExperimentFn) -> ExperimentFn:
         func.experiment_spec = ExperimentSpec(func, tuple(plugins), tuple(optional),
-                                              dict(params or {}))
+                                              dict(params or {}), validate)
         return func
 
     return decorate

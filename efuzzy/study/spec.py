@@ -226,7 +226,7 @@ class Study:
                 if text not in seen:
                     seen.add(text)
                     configs.append(config)
-        problems = _check_instances(configs)
+        problems = _check_instances(configs) + _check_experiment_params(configs, self.spec)
         if problems:
             raise ConfigError(_format(self.source, problems))
         if not configs:
@@ -470,6 +470,27 @@ def _check_instances(configs: list[dict]) -> list[str]:
         problems.append(f"[{group}] {first['name']!r} with params {first['params']}{more}: "
                         f"{message}")
     return problems
+
+
+def _check_experiment_params(configs: list[dict], spec: ExperimentSpec) -> list[str]:
+    """Type-check every configuration's experiment parameters (grid values included) and
+    run the experiment's own ``validate``; one problem per distinct error."""
+    failures: dict[str, int] = {}
+    done: set[str] = set()
+    for config in configs:
+        text = canonical(config["params"])
+        if text in done:
+            continue
+        done.add(text)
+        found = spec.check_params(config["params"], "[params]")
+        if not found and spec.validate is not None:
+            try:
+                spec.validate(config["params"])
+            except EfuzzyError as exc:
+                found = [f"[params]: {exc}"]
+        for problem in found:
+            failures[problem] = failures.get(problem, 0) + 1
+    return [p + (f" (in {n} configurations)" if n > 1 else "") for p, n in failures.items()]
 
 
 # ----------------------------------------------------------------- expansion
