@@ -128,7 +128,14 @@ def open_executor(name: str, workers: int | None = None) -> Iterator[Executor]:
             stack = contextlib.ExitStack()
             address = name[len("dask://"):]
             address = address if "://" in address else "tcp://" + address
-            client = stack.enter_context(Client(address))
+            if not address.rpartition("://")[2].rpartition(":")[2].isdigit():
+                raise ConfigError(f"executor {name!r} must name the scheduler as "
+                                  "dask://HOST:PORT (e.g. dask://127.0.0.1:8786)")
+            try:
+                client = stack.enter_context(Client(address))
+            except (OSError, ValueError) as exc:  # TimeoutError is an OSError
+                raise ConfigError(f"executor {name!r}: cannot connect to the Dask scheduler "
+                                  f"at {address}: {exc}") from None
         with stack:
             yield client.get_executor(pure=False)
     else:

@@ -45,7 +45,13 @@ class Store:
     def __init__(self, out: str | Path) -> None:
         self.out = Path(out)
         self.root = self.out / "store"
-        self.root.mkdir(parents=True, exist_ok=True)
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            from ..errors import ConfigError
+
+            raise ConfigError(f"out: cannot create the results store under {str(self.out)!r} "
+                              f"(it must be a writable directory): {exc}") from None
         for stale in self.root.glob(".tmp-*"):  # left by a killed writer
             stale.unlink(missing_ok=True)
 
