@@ -44,6 +44,9 @@ class RuleBase:
     rho : maximum granule width used for the expansion regions, eq. (exp).
     offset, scale : (n,) map from state to granulation coordinates,
         ``z = (x - offset) / scale`` (identity for raw coordinates).
+    estimate : {"blend", "winner"}
+        How :meth:`predict` combines the rules: eq. (outest) or the local model of the most
+        activated rule (the learner's ``estimate`` option).
     """
 
     lower: np.ndarray
@@ -55,6 +58,7 @@ class RuleBase:
     rho: float
     offset: np.ndarray
     scale: np.ndarray
+    estimate: str = "blend"
 
     def __post_init__(self) -> None:
         for name in ("lower", "upper", "a0", "A", "B", "offset", "scale"):
@@ -104,12 +108,19 @@ class RuleBase:
         return np.flatnonzero(self.activations(x) > 0.0)
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | None:
-        """Global one-step estimate, eq. (outest), or None if no rule is active at ``x``."""
+        """One-step estimate, or None if no rule is active at ``x``.
+
+        ``estimate="blend"``: eq. (outest), ``sum_i mu^ir (a0^i + A^i x + B^i u)``;
+        ``"winner"``: the local model of the most activated rule.
+        """
         mu = self.activations(x)
         if not mu.any():
             return None
-        local = self.a0 + self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float)
-        return mu @ local
+        x, u = np.asarray(x, float), np.asarray(u, float)
+        if self.estimate == "winner":
+            i = int(np.argmax(mu))
+            return self.a0[i] + self.A[i] @ x + self.B[i] @ u
+        return mu @ (self.a0 + self.A @ x + self.B @ u)
 
 
 class Status(str, enum.Enum):

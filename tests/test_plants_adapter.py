@@ -71,9 +71,8 @@ def test_an_adapted_nonlinear_system_with_a_module_level_update_pickles():
     checks["check_pickle"]()
 
 
-@pytest.mark.xfail(strict=True, reason="python-control 0.10.2 StateSpace holds a lambda and "
-                   "cannot be pickled; IOSystemPlant needs its own pickling of (A, B, C, D, dt)")
 def test_an_adapted_state_space_pickles():
+    # python-control 0.10.2's StateSpace holds a lambda; IOSystemPlant pickles its matrices
     checks = dict(plant_checks(IOSystemPlant(linear_system(), x0=[0.1, 0.0])))
     checks["check_pickle"]()
 

@@ -432,7 +432,7 @@ class SSFBeM(Learner):
             B = np.broadcast_to(self._B, (c, n, m))
         return RuleBase(
             self._lower[:c], self._upper[:c], a0, A, B, self._rev[:c], self.rho,
-            self._offset, self._scale,
+            self._offset, self._scale, self.estimate,
         )
 
     def covariances(self) -> np.ndarray:

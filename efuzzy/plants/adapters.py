@@ -46,6 +46,24 @@ class IOSystemPlant(Plant):
         self.params = params
         self.x0 = x0
 
+    def __getstate__(self) -> dict[str, Any]:
+        # python-control's StateSpace holds a lambda and does not pickle: keep its matrices
+        state = dict(self.__dict__)
+        import control
+
+        if isinstance(self.system, control.StateSpace):
+            sys = self.system
+            state["system"] = ("StateSpace", sys.A, sys.B, sys.C, sys.D, sys.dt)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        system = state["system"]
+        if isinstance(system, tuple) and system and system[0] == "StateSpace":
+            import control
+
+            state = {**state, "system": control.ss(*system[1:])}
+        self.__dict__.update(state)
+
     def get_params(self) -> dict[str, Any]:
         return {"system": self.system, "x0": self._x0, "params": self.params}
 
