@@ -156,7 +156,7 @@ def test_no_history_keeps_no_table_and_gives_the_same_metrics():
     assert off.trajectory is None and off.history_path is None and off.metrics == on.metrics
 
 
-@pytest.mark.parametrize("history", [3, "history.txt", "/no/such/dir/history.parquet"])
+@pytest.mark.parametrize("history", [3, "history.txt", "/proc/no-such-dir/history.parquet"])
 def test_bad_history_targets_are_rejected_naming_the_argument(history):
     with pytest.raises(ValidationError, match="history"):
         predict_stream("henon", "ss-fbem", steps=5, history=history)

@@ -357,5 +357,5 @@ def report(out: str | Path):
     """Rebuild every output of the study in ``out`` from its store alone."""
     from .store import Store
 
-    store = Store(out)
+    store = Store(out, create=False)
     return write_outputs(store.load_study(), store)

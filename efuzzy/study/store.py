@@ -40,11 +40,16 @@ def _write_atomic(df: pd.DataFrame, path: Path) -> None:
 
 
 class Store:
-    """Results store rooted at ``out`` (created if missing)."""
+    """Results store rooted at ``out`` (created if missing, unless ``create=False``)."""
 
-    def __init__(self, out: str | Path) -> None:
+    def __init__(self, out: str | Path, create: bool = True) -> None:
         self.out = Path(out)
         self.root = self.out / "store"
+        if not create and not self.root.is_dir():
+            from ..errors import ConfigError
+
+            raise ConfigError(f"{str(self.out)!r} holds no study (it has no store/ directory): "
+                              "run `efuzzy run STUDY --out DIR` first")
         try:
             self.root.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
