@@ -27,6 +27,17 @@ decides: ``"nearest"`` (default) designs for and applies the most similar rule w
 ``mu = 1`` -- the paper creates a rule at ``x(k)`` with ``mu^{c+1} = 1`` and, with inherited
 initial models, that rule's model *is* the nearest rule's -- while ``"zero"`` applies
 ``u = 0`` until a rule covers the state.
+
+Tracking a reference ``r(k)`` in absolute coordinates (``target = (r(k), r(k+1))`` in
+:meth:`PDCController.update` and :meth:`PDCController.control`): the rules are those acting
+at ``x(k)``, the gains act on the tracking error and each rule adds a feedforward,
+
+    u(k) = sum_i mu^ir(x(k)) (K^i (x(k) - r(k)) + u0^i + pinv(B^i) (r(k+1) - A^i r(k))),
+
+which with ``u0^i = -pinv(B^i) a0^i`` is ``pinv(B^i) (r(k+1) - a0^i - A^i r(k))``: each
+local model maps ``r(k)`` to ``r(k+1)`` (where ``B^i`` can reach it), so the local error
+dynamics are ``e(k+1) = (A^i + B^i K^i) e(k)``, the loop the gains were certified for.
+With ``r = 0`` this is the regulation law above.
 """
 
 from __future__ import annotations
@@ -155,15 +166,22 @@ class PDCController:
             return np.array([rb.nearest(x)]), np.ones(1)
         return idx, mu[idx]
 
-    def update(self, rb: RuleBase, x: np.ndarray) -> StepDesign:
-        """Redesign the rules acting at ``x`` if any of their models changed."""
+    def update(
+        self, rb: RuleBase, x: np.ndarray, target: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> StepDesign:
+        """Redesign the rules acting at ``x`` if any of their models changed.
+
+        With ``target = (r(k), r(k+1))`` the design state of eq. (LMIxxxx) is the tracking
+        error ``x - r(k)`` (see the module docstring).
+        """
         self._ensure(rb)
         active, _ = self._weights(rb, x)
+        xd = x if target is None else x - target[0]
         if active.size == 0:
             return StepDesign("no-active-rule")
         if np.all(self._rev[active] == rb.revision[active]):
             return StepDesign("unchanged")
-        design = self.designer.design(rb, x, active, self.solver)
+        design = self.designer.design(rb, xd, active, self.solver)
         if design.certified:
             self._store(design, rb)
             return StepDesign(
@@ -174,7 +192,7 @@ class PDCController:
         if self.fallback == "relax" and not np.all(self.has_gains(active)):
             relaxed = self._relaxed_designer()
             if relaxed is not None:
-                second = relaxed.design(rb, x, active, self.solver)
+                second = relaxed.design(rb, xd, active, self.solver)
                 time += second.solve_time
                 if second.certified:
                     self._store(second, rb)
@@ -185,8 +203,13 @@ class PDCController:
         return StepDesign("failed", active.size, design.margin, time, False, design.message)
 
     # ---------------------------------------------------------------- control
-    def control(self, rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """PDC input, eq. (controlest): ``(u, K-part of u)`` at state ``x``."""
+    def control(
+        self, rb: RuleBase, x: np.ndarray, target: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """PDC input, eq. (controlest): ``(u, K-part of u)`` at state ``x``.
+
+        With ``target = (r(k), r(k+1))``: the tracking law of the module docstring.
+        """
         self._ensure(rb)
         idx, w = self._weights(rb, x)
         if self.fallback != "keep":
@@ -197,5 +220,10 @@ class PDCController:
             return zero, zero.copy()
         if self.fallback != "keep":
             w = w / w.sum()
-        lin = w @ (self._K[idx] @ x)
-        return lin + w @ self._u0[idx], lin
+        if target is None:
+            lin = w @ (self._K[idx] @ x)
+            return lin + w @ self._u0[idx], lin
+        r, r_next = target
+        lin = w @ (self._K[idx] @ (x - r))
+        ff = np.einsum("cmn,cn->cm", np.linalg.pinv(rb.B[idx]), r_next - rb.A[idx] @ r)
+        return lin + w @ (self._u0[idx] + ff), lin

@@ -12,6 +12,12 @@ One step ``k`` of :class:`ClosedLoop`::
     x~(k+1) = learner.predict_one(e(k), u(k))  a-priori estimate, for eq. (rmsee)
     x(k+1) = plant.step(k, x(k), u(k)) + w(k)  the real plant (eq. hen2), process noise optional
 
+With a reference ``r(k)`` (:mod:`efuzzy.reference`) the loop follows it instead of a fixed
+``x*``: ``tracking="shift"`` puts the origin of the learner's coordinates at ``r(k)``
+(``e = y - r(k)``, a setpoint that moves); ``tracking="feedforward"`` keeps the learner in
+absolute coordinates and hands the controller ``(r(k), r(k+1))`` (per-rule feedforward, see
+:mod:`efuzzy.controller`).
+
 The designer never receives the plant; the learner never receives the designer.
 """
 
@@ -26,10 +32,12 @@ from .controller import PDCController
 from .errors import DivergenceError, ValidationError
 from .learner import Learner
 from .plant import Plant
+from .reference import as_reference
 
-__all__ = ["ClosedLoop", "ON_INVALID"]
+__all__ = ["ClosedLoop", "ON_INVALID", "TRACKING"]
 
 ON_INVALID = ("raise", "skip")
+TRACKING = ("feedforward", "shift")
 
 
 class ClosedLoop:
@@ -50,6 +58,10 @@ class ClosedLoop:
         A non-finite measurement raises :class:`~efuzzy.errors.ValidationError` (default),
         or is skipped and counted in :attr:`skipped`: the learner learns from no transition
         that touches it, the controller holds the previous input and does not redesign.
+    reference : a reference trajectory ``r(k)`` to follow (anything
+        :func:`efuzzy.reference.as_reference` accepts), or None; exclusive with ``setpoint``.
+    tracking : {"feedforward", "shift"}
+        How ``reference`` is followed (module docstring).
     """
 
     def __init__(
@@ -64,6 +76,8 @@ class ClosedLoop:
         process_noise: float = 0.0,
         seed: int = 0,
         on_invalid: str = "raise",
+        reference: Any = None,
+        tracking: str = "feedforward",
     ) -> None:
         for arg, value, kind in (("plant", plant, Plant), ("learner", learner, Learner)):
             if not isinstance(value, kind):
@@ -83,6 +97,13 @@ class ClosedLoop:
             self.k_off = check_int("control[1] (k_off)", control[1], self.k_on)
         self.x = as_vector("x0", plant.x0 if x0 is None else x0, n)
         self.setpoint = np.zeros(n) if setpoint is None else as_vector("setpoint", setpoint, n)
+        if reference is not None and setpoint is not None:
+            raise ValidationError(
+                "give either setpoint (a fixed x*) or reference (a trajectory r(k)), not both; "
+                "a constant reference is a setpoint"
+            )
+        self.reference = None if reference is None else as_reference(reference, n)
+        self.tracking = check_choice("tracking", tracking, TRACKING)
         self.measurement_noise = check_range("measurement_noise", measurement_noise, 0.0)
         self.process_noise = check_range("process_noise", process_noise, 0.0)
         self._rng = np.random.default_rng(check_int("seed", seed, 0))
@@ -97,7 +118,19 @@ class ClosedLoop:
         y = np.asarray(self.plant.measure(self.k, self.x), dtype=float)
         if self.measurement_noise:
             y = y + self._rng.normal(0.0, self.measurement_noise, y.shape)
-        return y - self.setpoint
+        return y - self.origin(self.k)
+
+    def origin(self, k: int) -> np.ndarray:
+        """Origin of the learner's coordinates at step ``k`` (``r(k)`` when shifting)."""
+        if self.reference is not None and self.tracking == "shift":
+            return self.reference(k)
+        return self.setpoint
+
+    def _target(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(r(k), r(k+1))`` for the feedforward law, else None."""
+        if self.reference is None or self.tracking == "shift":
+            return None
+        return self.reference(k), self.reference(k + 1)
 
     def in_window(self, k: int) -> bool:
         return self.k_on <= k < self.k_off
@@ -116,12 +149,15 @@ class ClosedLoop:
             self.learner.learn_one(self._prev[0], self._prev[1], e)
         rb = self.learner.rule_base()
         record: dict[str, Any] = {"k": k, "x": x, "e": e, "rules": rb.n_rules}
+        if self.reference is not None:
+            record["r"] = self.reference(k)
         u = u_lin = self._zero_u
         design = None
         if self.controller is not None and self.in_window(k):
             if valid:
-                design = self.controller.update(rb, e)
-                u, u_lin = self.controller.control(rb, e)
+                target = self._target(k)
+                design = self.controller.update(rb, e, target)
+                u, u_lin = self.controller.control(rb, e, target)
             else:
                 u, u_lin = self._last
         if not valid:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,7 +16,7 @@ from .controller import FALLBACKS, UNEXPLORED, PDCController
 from .designer import Designer
 from .errors import DivergenceError, ValidationError
 from .learner import Learner
-from .loop import ON_INVALID, ClosedLoop
+from .loop import ON_INVALID, TRACKING, ClosedLoop
 from .plants.adapters import as_plant
 from .registry import make
 from .solver import Solver
@@ -44,7 +44,9 @@ class SimulationResult:
     loop: ClosedLoop = field(repr=False)
 
 
-def _trajectory(records: list[dict], n: int, m: int, setpoint: np.ndarray) -> pd.DataFrame:
+def _trajectory(
+    records: list[dict], n: int, m: int, origin: Callable[[int], np.ndarray]
+) -> pd.DataFrame:
     steps = len(records)
     X = np.array([r["x"] for r in records]).reshape(steps, n)
     U = np.array([r["u"] for r in records]).reshape(steps, m)
@@ -52,7 +54,7 @@ def _trajectory(records: list[dict], n: int, m: int, setpoint: np.ndarray) -> pd
     est = np.full((steps, n), np.nan)
     for i, r in enumerate(records):
         if r["estimate"] is not None:
-            est[i] = r["estimate"] + setpoint
+            est[i] = r["estimate"] + origin(r["k"] + 1)
     cols: dict[str, Any] = {"k": [r["k"] for r in records]}
     cols.update({f"x{j + 1}": X[:, j] for j in range(n)})
     cols.update({f"u{j + 1}": U[:, j] for j in range(m)})
@@ -66,15 +68,18 @@ def _trajectory(records: list[dict], n: int, m: int, setpoint: np.ndarray) -> pd
     cols["input_bound"] = [bool(d.input_bound) if d is not None else False for d in designs]
     cols["skipped"] = [r["skipped"] for r in records]
     cols.update({f"xhat{j + 1}": est[:, j] for j in range(n)})
+    if steps and "r" in records[0]:
+        R = np.array([r["r"] for r in records]).reshape(steps, n)
+        cols.update({f"r{j + 1}": R[:, j] for j in range(n)})
     return pd.DataFrame(cols)
 
 
 def _metrics(
-    traj: pd.DataFrame, n: int, m: int, k_on: int, k_off: int, setpoint: np.ndarray,
+    traj: pd.DataFrame, n: int, m: int, k_on: int, k_off: int, target: np.ndarray,
     bands: Any,
 ) -> dict[str, Any]:
-    X = traj[[f"x{j + 1}" for j in range(n)]].to_numpy() - setpoint
-    xhat = traj[[f"xhat{j + 1}" for j in range(n)]].to_numpy()[:-1] - setpoint
+    X = traj[[f"x{j + 1}" for j in range(n)]].to_numpy() - target
+    xhat = traj[[f"xhat{j + 1}" for j in range(n)]].to_numpy()[:-1] - target[1:]
     ok = np.all(np.isfinite(xhat), axis=1)
     out: dict[str, Any] = {
         "rules": int(traj["rules"].iloc[-1]),
@@ -104,6 +109,13 @@ def _metrics(
             relaxed_designs=int((status == "relaxed").sum()),
             final_error=float(np.linalg.norm(Xw[-1])),
         )
+        if "r1" in traj:
+            settled = out["settling_steps"]
+            err = np.linalg.norm(Xw[settled:], axis=1) if settled is not None else None
+            out.update(
+                tracking_error=float(err.mean()) if err is not None else float("nan"),
+                tracking_error_max=float(err.max()) if err is not None else float("nan"),
+            )
     return out
 
 
@@ -148,6 +160,8 @@ def simulate(
     process_noise: float = 0.0,
     seed: int = 0,
     on_invalid: str = "raise",
+    reference: Any = None,
+    tracking: str = "feedforward",
 ) -> SimulationResult:
     """Run the evolving closed loop of Fig. 1 and measure it.
 
@@ -167,6 +181,15 @@ def simulate(
         ``k_on``, the paper's rule; for the Henon map the paper quotes 0.0256 and 0.0077).
     measurement_noise, process_noise, seed : Gaussian noise, see :class:`ClosedLoop`.
     on_invalid : ``"raise"`` or ``"skip"`` non-finite measurements, see :class:`ClosedLoop`.
+    reference : a trajectory ``r(k)`` to follow instead of a setpoint (a
+        :class:`~efuzzy.reference.Reference`, a callable ``k -> r(k)``, an array; see
+        :mod:`efuzzy.reference`). Settling, energy and bands are then taken on the tracking
+        error ``x(k) - r(k)``, the trajectory gains columns ``r1..rn`` and the metrics
+        ``tracking_error`` (mean ``||x(k) - r(k)||`` over the settled part of the window,
+        ``k_on + settling_steps <= k < k_off``; NaN if it never settles) and
+        ``tracking_error_max``.
+    tracking : ``"feedforward"`` (learn in absolute coordinates, per-rule feedforward) or
+        ``"shift"`` (learner coordinates centred on ``r(k)``), see :class:`ClosedLoop`.
 
     Returns
     -------
@@ -193,7 +216,7 @@ def simulate(
             raise ValidationError(f"bands must be non-negative, got {bands.tolist()}")
     loop = ClosedLoop(
         plant, learner, controller, window, x0, setpoint, measurement_noise, process_noise, seed,
-        on_invalid,
+        on_invalid, reference, tracking,
     )
     records = []
     diverged_at = None
@@ -204,13 +227,17 @@ def simulate(
             except DivergenceError:
                 diverged_at = loop.k
                 break
-    traj = _trajectory(records, plant.n_states, plant.n_inputs, loop.setpoint)
+    traj = _trajectory(records, plant.n_states, plant.n_inputs, loop.origin)
+    target = (np.broadcast_to(loop.setpoint, (len(traj), plant.n_states))
+              if loop.reference is None else loop.reference.samples(len(traj)))
     metrics = _metrics(
-        traj, plant.n_states, plant.n_inputs, window[0], window[1], loop.setpoint, bands
+        traj, plant.n_states, plant.n_inputs, window[0], window[1], target, bands
     )
     metrics["diverged_at"] = diverged_at
     if diverged_at is not None and diverged_at < window[1]:
         metrics.update(settling_steps=None, energy=float("inf"), final_error=float("inf"))
+        if loop.reference is not None:
+            metrics.update(tracking_error=float("nan"), tracking_error_max=float("nan"))
     return SimulationResult(traj, metrics, loop)
 
 
@@ -221,6 +248,9 @@ def _validate(p: Mapping[str, Any]) -> None:
     check_choice("fallback", p["fallback"], FALLBACKS)
     check_choice("unexplored", p["unexplored"], UNEXPLORED)
     check_choice("on_invalid", p["on_invalid"], ON_INVALID)
+    check_choice("tracking", p["tracking"], TRACKING)
+    if p["reference"] is not None and p["setpoint"] is not None:
+        raise ValidationError("give either setpoint or reference, not both")
     for name in ("measurement_noise", "process_noise"):
         check_range(name, p[name], 0.0)
     vectors = {name: as_vector(name, p[name]) for name in ("bands", "setpoint", "x0")
@@ -237,7 +267,7 @@ def _validate(p: Mapping[str, Any]) -> None:
         "steps": 600, "control": [500, 600], "fallback": "relax", "unexplored": "nearest",
         "bands": None,
         "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
-        "on_invalid": "raise", "history": False,
+        "on_invalid": "raise", "history": False, "reference": None, "tracking": "feedforward",
     },
 )
 def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
@@ -254,7 +284,7 @@ def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
         fallback=p["fallback"], unexplored=p["unexplored"], setpoint=p["setpoint"],
         bands=p["bands"],
         measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
-        on_invalid=p["on_invalid"],
+        on_invalid=p["on_invalid"], reference=p["reference"], tracking=p["tracking"],
     )
     out: dict[str, Any] = dict(res.metrics)
     if p["history"]:
