@@ -222,6 +222,11 @@ class Study:
                 if any(_matches(rule, assignment, self) for rule in self.skip):
                     continue
                 config = self._config(assignment)
+                bad = _non_finite(config)
+                if bad:
+                    raise ConfigError(_format(self.source, [
+                        f"{where} = {value!r}: study values must be finite numbers (run keys "
+                        "are canonical JSON)" for where, value in bad]))
                 text = canonical(config)
                 if text not in seen:
                     seen.add(text)
@@ -470,6 +475,15 @@ def _check_instances(configs: list[dict]) -> list[str]:
         problems.append(f"[{group}] {first['name']!r} with params {first['params']}{more}: "
                         f"{message}")
     return problems
+
+
+def _non_finite(obj: Any, where: str = "") -> list[tuple[str, float]]:
+    """Addresses of the NaN and infinite numbers in a configuration."""
+    if isinstance(obj, float):
+        return [] if obj == obj and abs(obj) != float("inf") else [(where, obj)]
+    items = obj.items() if isinstance(obj, Mapping) else enumerate(obj) if isinstance(
+        obj, list) else ()
+    return [bad for k, v in items for bad in _non_finite(v, f"{where}.{k}" if where else str(k))]
 
 
 def _check_experiment_params(configs: list[dict], spec: ExperimentSpec) -> list[str]:
