@@ -44,7 +44,7 @@ def test_fuzzy_lyapunov_gain_is_Q_times_X_inverse_and_offset_cancels_a0():
     v = d.formulate(rb, X, np.array([0])).unpack(out.extras["y"])
     np.testing.assert_allclose(out.K[0], v["Q0"] @ np.linalg.inv(v["X0"]), rtol=1e-10)
     np.testing.assert_allclose(out.u0, [[-rb.a0[0, 0]]])  # -a0_1 for B = e1
-    np.testing.assert_allclose(out.extras["residual"], 0.0, atol=1e-15)
+    np.testing.assert_allclose(out.extras["models"].residual, 0.0, atol=1e-15)
     assert out.margin >= 0 and out.solver == "clarabel-direct" and out.solve_time > 0
 
 

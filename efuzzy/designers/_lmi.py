@@ -9,8 +9,9 @@ how a certified point becomes gains and which closed-loop facts it claims
 2. ``solver.solve(problem)`` (default ``clarabel-direct``);
 3. :func:`efuzzy.lmi.certificate.check` -- eigenvalues of every block at the returned ``y``;
 4. gains, then a second, direct check of what they are claimed to do: every claimed
-   Lyapunov decrease ``G^T P_next G < P_now`` and the Schur stability of every
-   ``A^i + B^i K^i`` released.
+   Lyapunov decrease ``G^T P_next G < P_now``, recomputed from the released gains (the
+   claims include every ``A^i + B^i K^i`` with its own ``P^i > 0``, so this also proves
+   them Schur).
 
 Only a design that passes 3 and 4 carries gains.
 """
@@ -28,7 +29,7 @@ from .._validation import check_choice, check_range
 from ..designer import Designer
 from ..errors import ValidationError
 from ..lmi import LMIProblem, LMIStructure, TemplateProblem
-from ..lmi.certificate import Certificate, check, lyapunov_decrease, spectral_radius
+from ..lmi.certificate import Certificate, check, lyapunov_decrease
 from ..solver import Solver
 from ..types import Design, RuleBase, Solution, Status
 from ._models import AFFINE_MODES, LocalModels, local_models
@@ -232,21 +233,20 @@ class LMIDesigner(Designer):
                 message=f"{sol.solver}: certificate rejected the solution: {cert.message}",
             )
         k_design, claims, lyap = self._gains(problem, sol.y, models)
-        closed = models.A + models.B @ k_design
-        schur = float(1.0 - spectral_radius(closed).max())
+        # every claim set contains each (A^i + B^i K^i, P^i, P^i) with P^i = (X^i)^-1 > 0
+        # (X^i is a certified diagonal block), so a decrease on all claims also proves each
+        # released local closed loop Schur
         decrease = float(lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"]).min())
         extras = {
-            "claims": claims, "P": lyap, "y": sol.y, "schur_margin": schur,
-            "lyapunov_margin": decrease, "residual": models.residual, "zeta_linear": zeta_lin,
-            "iterations": sol.iterations,
+            "claims": claims, "P": lyap, "y": sol.y, "lyapunov_margin": decrease,
+            "zeta_linear": zeta_lin, "iterations": sol.iterations, "models": models,
         }
-        if not (schur > 0.0 and decrease > 0.0):
+        if not decrease > 0.0:
             return Design(
                 **common, status=sol.status, certified=False, margin=cert.worst,
                 message=(
                     "gain check failed after a certified LMI solution (numerically "
-                    f"ill-conditioned X?): Schur margin {schur:.3e}, "
-                    f"Lyapunov decrease {decrease:.3e}"
+                    f"ill-conditioned X?): claimed Lyapunov decrease {decrease:.3e}"
                 ),
                 extras=extras,
             )

@@ -41,7 +41,7 @@ class LocalModels:
 
     ``A`` (c, nd, nd), ``B`` (c, nd, m) and ``x`` (nd,) are in design coordinates
     (``nd = n + 1`` when augmented); ``u0`` (c, m) are the offsets fixed before the design
-    (zero unless ``affine="offset"``) and ``residual`` (c, n) what they leave of ``a0``.
+    (zero unless ``affine="offset"``); ``a0`` (c, n) are the rules' affine terms.
     """
 
     rules: tuple[int, ...]
@@ -49,8 +49,15 @@ class LocalModels:
     B: np.ndarray
     x: np.ndarray
     u0: np.ndarray
-    residual: np.ndarray
+    a0: np.ndarray
     augmented: bool
+
+    @property
+    def residual(self) -> np.ndarray:
+        """(c, n) part of ``a0`` the offsets leave (``a0 + B u0``; zero when augmented)."""
+        if self.augmented:
+            return np.zeros_like(self.a0)
+        return self.a0 + (self.B @ self.u0[:, :, None])[:, :, 0]
 
     @property
     def n_rules(self) -> int:
@@ -146,7 +153,6 @@ def local_models(rule_base: Any, x: Any, rules: Any, affine: str) -> LocalModels
         Bt = np.zeros((c, n + 1, m))
         Bt[:, 1:, :] = B
         return LocalModels(rules_t, At, Bt, np.concatenate([[1.0], xv]), np.zeros((c, m)),
-                           np.zeros((c, n)), True)
+                           a0, True)
     u0 = _offsets(B, a0) if affine == "offset" else np.zeros((c, m))
-    residual = a0 + (B @ u0[:, :, None])[:, :, 0]
-    return LocalModels(rules_t, A, B, xv, u0, residual, False)
+    return LocalModels(rules_t, A, B, xv, u0, a0, False)

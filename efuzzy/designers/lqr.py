@@ -134,7 +134,7 @@ class LQR(Designer):
         elapsed = time.perf_counter() - t0
         extras = {
             "claims": {"G": G, "P_now": P, "P_next": P}, "P": P, "schur_margin": schur,
-            "lyapunov_margin": decrease, "residual": models.residual, "design_time": elapsed,
+            "lyapunov_margin": decrease, "models": models, "design_time": elapsed,
         }
         common = {"rules": models.rules, "status": Status.OPTIMAL, "margin": schur,
                   "solve_time": elapsed, "solver": "dlqr"}

@@ -51,13 +51,11 @@ def check(problem: LMIProblem, y: np.ndarray | None) -> Certificate:
             False, -np.inf, "", np.full(st.n_blocks, -np.inf),
             f"y must be a finite vector of length {st.n_var}, got shape {y.shape}",
         )
-    s = problem.svec_values(y)
-    margins = np.empty(st.n_blocks)
-    for ids, gather, unscale in st.full_gathers:
-        margins[ids] = np.linalg.eigvalsh(s[gather] * unscale)[:, 0]
-    margins -= problem.margin
-    if margins.size == 0:
-        return Certificate(True, np.inf, "", margins)
+    if st.n_blocks == 0:
+        return Certificate(True, np.inf, "", np.zeros(0))
+    index, factor = st.padded_gather
+    s = problem._svec_values_padded(y)
+    margins = np.linalg.eigvalsh(s[index] * factor)[:, 0] - problem.margin
     b = int(np.argmin(margins))
     worst = float(margins[b])
     ok = bool(worst >= 0.0)

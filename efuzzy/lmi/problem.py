@@ -23,6 +23,7 @@ eigenvalues, so a backend may land on the boundary of its own tolerance and stil
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -75,11 +76,7 @@ class VariableBlock:
 
     def value(self, y: np.ndarray) -> np.ndarray:
         """The block's matrix (``(..., r, c)``) from a decision vector (or a stack of them)."""
-        y = np.asarray(y, dtype=float)[..., self.start : self.stop]
-        if self.kind == "sym":
-            n = self.shape[0]
-            return smat(y * triu_indices(n)[2], n)
-        return y.reshape(y.shape[:-1] + self.shape)
+        return np.asarray(y, dtype=float)[..., self.value_index()]
 
     def value_index(self) -> np.ndarray:
         """``(r, c)`` indices into ``y`` such that ``y[index]`` is the block's matrix."""
@@ -90,10 +87,6 @@ class VariableBlock:
         out = np.empty((r, r), dtype=np.intp)
         out[rows, cols] = out[cols, rows] = self.start + np.arange(rows.size)
         return out
-
-    def basis(self) -> np.ndarray:
-        """``(size, r, c)`` matrices ``E_k`` with ``value(y) = sum_k y_k E_k``."""
-        return self.value(np.eye(self.size, self.size + self.start, self.start))
 
 
 def _layout(specs: Sequence[tuple[str, str, tuple[int, int]]]) -> tuple[VariableBlock, ...]:
@@ -174,23 +167,31 @@ class LMIStructure:
     def n_blocks(self) -> int:
         return len(self.block_sizes)
 
-    @property
-    def size_groups(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """For each block size ``d``: the block ids and their ``(n_b, svec_dim(d))`` row indices."""
-        return self._groups
-
     @functools.cached_property
-    def full_gathers(self) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
-        """Per block size: block ids, ``(n_b, d, d)`` indices into the stacked svec and the
-        ``(d, d)`` factors that undo the ``sqrt(2)`` scaling -- ``F = s[index] * factor``."""
-        out = []
+    def padded_gather(self) -> tuple[np.ndarray, np.ndarray]:
+        """Index ``(n_blocks, D, D)`` into ``[svec values; 0]`` and factors such that
+        ``s[index] * factor`` stacks every block as a ``D x D`` matrix, ``D`` the largest size.
+
+        A smaller block is padded with ``F[0, 0]`` on the extra diagonal (zero elsewhere):
+        since ``lambda_min(F) <= F[0, 0]``, the padded matrix has the same smallest
+        eigenvalue, so one batched ``eigvalsh`` covers every block.
+        """
+        sizes = np.asarray(self.block_sizes, dtype=np.intp)
+        big = int(sizes.max(initial=1))
+        index = np.full((sizes.size, big, big), self.n_rows, dtype=np.intp)
+        factor = np.zeros((sizes.size, big, big))
         for d, (ids, rows) in self._groups.items():
             r, c, scale = triu_indices(d)
             pos = np.empty((d, d), dtype=np.intp)
             pos[r, c] = pos[c, r] = np.arange(r.size)
-            unscale = 1.0 / scale[pos]
-            out.append((ids, rows[:, pos], unscale))
-        return tuple(out)
+            index[ids, :d, :d] = rows[:, pos]
+            factor[ids, :d, :d] = 1.0 / scale[pos]
+            pad = np.arange(d, big)
+            index[ids[:, None], pad, pad] = rows[:, :1]
+            factor[ids[:, None], pad, pad] = 1.0
+        for a in (index, factor):
+            a.setflags(write=False)
+        return index, factor
 
     def gather_index(self, names: tuple[str, ...]) -> np.ndarray:
         """``(len(names), r, c)`` indices into ``y`` of the matrices of equally shaped blocks.
@@ -266,10 +267,10 @@ class LMIProblem:
         if not (np.isfinite(g_data).all() and np.isfinite(g0).all()):
             raise ValidationError("G_data and g0 must be finite (no NaN or inf)")
         margin = float(self.margin)
-        if not (np.isfinite(margin) and margin >= 0.0):
+        if not (math.isfinite(margin) and margin >= 0.0):
             raise ValidationError(f"margin must be a finite number >= 0, got {self.margin!r}")
         target = 10.0 * margin if self.target is None else float(self.target)
-        if not (np.isfinite(target) and target >= margin):
+        if not (math.isfinite(target) and target >= margin):
             raise ValidationError(f"target must be finite and >= margin = {margin}, got {target}")
         obj = None
         if self.objective is not None:
@@ -304,11 +305,17 @@ class LMIProblem:
 
     def svec_values(self, y: np.ndarray) -> np.ndarray:
         """``g0 + G y``: the svec of every block ``F_b(y)``, stacked."""
+        return self._svec_values_padded(y)[:-1]
+
+    def _svec_values_padded(self, y: np.ndarray) -> np.ndarray:
+        """``[g0 + G y; 0]`` (the trailing zero serves :attr:`LMIStructure.padded_gather`)."""
         st = self.structure
-        y = np.asarray(y, dtype=float)
-        return self.g0 + np.bincount(
-            st.indices, weights=self.G_data * y[st.columns], minlength=st.n_rows
+        s = np.bincount(
+            st.indices, weights=self.G_data * np.asarray(y, dtype=float)[st.columns],
+            minlength=st.n_rows + 1,
         )
+        s[:-1] += self.g0
+        return s
 
     def blocks(self, y: np.ndarray) -> list[np.ndarray]:
         """Every ``F_b(y)`` as a dense symmetric matrix, in block order."""
