@@ -268,13 +268,15 @@ def _validate(p: Mapping[str, Any]) -> None:
         "bands": None,
         "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
         "on_invalid": "raise", "history": False, "reference": None, "tracking": "feedforward",
+        "label": None,
     },
 )
 def run_experiment(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
     """Study experiment ``"closed-loop"``: Table 2's metrics for one configuration.
 
     The noise generator is seeded with ``seed``. With ``history = true`` the trajectory is
-    returned as an artifact (Figures 5-6 are drawn from it).
+    returned as an artifact (Figures 5-6 are drawn from it). ``label`` is free text naming
+    the scenario in the result table (e.g. a pivot index); the run does not read it.
     """
     p = config["params"]
     res = simulate(
