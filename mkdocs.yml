@@ -28,6 +28,7 @@ theme:
 nav:
   - Home: index.md
   - Architecture: architecture.md
+  - Results: results.md
   - Paper notes:
       - paper-notes.md
       - Learner: notes/learner.md
