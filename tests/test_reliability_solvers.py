@@ -157,7 +157,7 @@ def test_the_audit_catches_a_controller_that_applies_a_failed_design(monkeypatch
     replay = learner.clone()
     audited = AuditingDesigner(FixedGains(K=((-0.5, 0.0),), fail_rules=tuple(range(100))))
 
-    def sloppy_update(self, rb, x):  # stores the gains of a design even when it failed
+    def sloppy_update(self, rb, x, target=None):  # stores the gains of a failed design
         active = rb.active(x)
         self._ensure(rb)
         self.designer.design(rb, x, active, self.solver)
