@@ -221,7 +221,8 @@ def from_plant(plant: Plant, inputs: Any, x0: Any = None) -> Samples:
     U = as_matrix("inputs", U, (None, plant.n_inputs))
     r = [as_vector("x0", plant.equilibrium if x0 is None else x0, plant.n_states)]
     for k, u in enumerate(U):
-        nxt = np.asarray(plant.step(k, r[-1], u), dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            nxt = np.asarray(plant.step(k, r[-1], u), dtype=float)
         if not np.all(np.isfinite(nxt)):
             raise ValidationError(
                 f"the plant's response to inputs is not finite at k={k + 1}: choose inputs "
