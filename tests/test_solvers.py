@@ -159,3 +159,16 @@ def test_solver_parameters_are_validated(kwargs, match):
     for cls in (ClarabelDirect, ClarabelCvxpy):
         with pytest.raises(ValidationError, match=match):
             cls(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["clarabel-direct", "clarabel", "scs"])
+def test_used_solvers_pickle_without_their_caches_and_still_solve(name):
+    import pickle
+
+    solver = efuzzy.make("solver", name, **({} if name == "clarabel-direct" else {"dpp": True}))
+    p = lyapunov_problem()
+    first = solver.solve(p)
+    clone = pickle.loads(pickle.dumps(solver))
+    assert len(clone._cache) == 0 and len(solver._cache) == 1
+    again = clone.solve(p)
+    assert again.status is first.status and check(p, again.y).ok

@@ -42,7 +42,7 @@ class BlockFamily:
 
     Parameters
     ----------
-    name : label of the family (block names are ``f"{name}{suffix}"``).
+    name : label of the family (for messages).
     fn : ``fn(**data, **variables) -> (N, d, d)``; every argument is a stack ``(N, r, c)``
         of matrices (scalars and vectors as ``(1, 1)`` and ``(r, 1)`` matrices). It must be
         symmetric and bi-affine in (data, variables); this is verified at compile time.
@@ -116,6 +116,8 @@ class BlockFamily:
                 f"block family {self.name!r} is not bi-affine in (data, variables)"
             )
 
+
+#: ``(global data name, index into its leading axis or None)``
 DataRef = tuple[str, "int | None"]
 
 
