@@ -74,12 +74,13 @@ def learner_bytes(learner: SSFBeM) -> int:
 
 
 def long_run(steps: int, rho: float, history: str) -> dict[str, Any]:
-    predict_stream("henon", SSFBeM(rho=rho), steps=1_000, history=False)  # warm-up, imports
-    start = rss_bytes()
-    probe = Probe(max(steps // 10, 1))
-    learner = SSFBeM(rho=rho)
     with tempfile.TemporaryDirectory() as tmp:
         target = Path(tmp) / "history.parquet" if history == "parquet" else False
+        # warm-up: imports (pyarrow when streaming) and first allocations are not the run's
+        predict_stream("henon", SSFBeM(rho=rho), steps=1_000, history=target, chunk_rows=500)
+        start = rss_bytes()
+        probe = Probe(max(steps // 10, 1))
+        learner = SSFBeM(rho=rho)
         t0 = time.perf_counter()
         res = predict_stream(probe, learner, steps=steps, history=target, chunk_rows=65_536)
         elapsed = time.perf_counter() - t0
