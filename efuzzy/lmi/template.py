@@ -139,7 +139,7 @@ class Binding:
 
 #: Below this many entries the data -> problem maps are stored dense (faster for small
 #: problems); above, sparse CSR.
-DENSE_LIMIT = 200_000
+DENSE_LIMIT = 5_000
 
 
 class TemplateProblem:
