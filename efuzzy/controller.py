@@ -226,4 +226,5 @@ class PDCController:
         r, r_next = target
         lin = w @ (self._K[idx] @ (x - r))
         ff = np.einsum("cmn,cn->cm", np.linalg.pinv(rb.B[idx]), r_next - rb.A[idx] @ r)
+        ff[self._rev[idx] < 0] = 0.0  # under "keep", a rule without gains contributes nothing
         return lin + w @ (self._u0[idx] + ff), lin

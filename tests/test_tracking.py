@@ -2,8 +2,11 @@
 
 import numpy as np
 import pytest
+from test_mimo import B_TRUE, X_STAR
+from test_mimo import plant as mimo_plant
 
 import efuzzy
+from efuzzy.controller import PDCController
 from efuzzy.errors import ValidationError
 from efuzzy.reference import (
     Constant,
@@ -14,6 +17,9 @@ from efuzzy.reference import (
     from_plant,
     infeasibility,
 )
+from efuzzy.types import RuleBase
+
+from _designers import FixedGains
 
 BANDS = np.array([0.0256, 0.0077])
 #: feasible for Henon: r2(k+1) = 0.3 r1(k), i.e. amplitude and offset scaled by beta, delay 1
@@ -122,12 +128,10 @@ def test_tracking_with_measurement_noise_holds_a_5_percent_band():
 
 
 def test_tracking_with_two_inputs():
-    from test_mimo import B_TRUE, X_STAR, plant
-
     ref = Sinusoid(X_STAR, [0.2, 0.2, 0.1], 30, [0, 1, 0])  # x2(k+1) = x1(k) is not actuated
-    assert infeasibility(plant(), ref, 600).max() < 1e-12
+    assert infeasibility(mimo_plant(), ref, 600).max() < 1e-12
     model = efuzzy.make("learner", "ss-fbem", rho=0.3, rls_update="active", input_matrix=B_TRUE)
-    m = efuzzy.simulate(plant(), model, "fuzzy-lyapunov", steps=600, control=(500, 600),
+    m = efuzzy.simulate(mimo_plant(), model, "fuzzy-lyapunov", steps=600, control=(500, 600),
                         reference=ref).metrics
     assert m["settling_steps"] is not None and m["settling_steps"] <= 25
     assert m["tracking_error"] < 0.02
@@ -140,3 +144,29 @@ def test_tracking_with_two_inputs():
 def test_bad_tracking_arguments_raise(kw, match):
     with pytest.raises(ValidationError, match=match):
         track(HENON_SINE, **kw)
+
+
+def test_controller_tracking_law_is_gain_on_error_plus_per_rule_feedforward():
+    A = np.array([[[0.0, 1.0], [0.3, 0.0]], [[0.5, 1.0], [0.3, 0.0]]])
+    B = np.array([[[1.0], [0.0]], [[2.0], [0.0]]])
+    a0 = np.array([[1.0, 0.0], [0.5, 0.0]])
+    lower = np.array([[0.0, 0.0], [0.05, 0.0]])
+    rb = RuleBase(lower, lower + 0.1, a0, A, B, np.ones(2, np.int64), 0.3, np.zeros(2),
+                  np.ones(2))
+    x, r, r_next = np.array([0.1, 0.05]), np.array([0.08, 0.02]), np.array([0.09, 0.024])
+    ctl = PDCController(FixedGains(K=((-0.5, 0.1),), u0=(0.2,)))
+    ctl.update(rb, x, (r, r_next))
+    mu = rb.activations(x)
+    assert np.all(mu > 0)
+    u, lin = ctl.control(rb, x, (r, r_next))
+    ff = [np.linalg.pinv(B[i]) @ (r_next - A[i] @ r) for i in range(2)]
+    K = np.array([-0.5, 0.1])
+    assert np.allclose(lin, K @ (x - r))
+    assert np.allclose(u, K @ (x - r) + 0.2 + sum(m * f for m, f in zip(mu, ff, strict=True)))
+    # no target: the regulation law, unchanged
+    assert np.allclose(ctl.control(rb, x)[0], K @ x + 0.2)
+    # under "keep" a rule without certified gains adds no feedforward either
+    keep = PDCController(FixedGains(K=((-0.5, 0.1),), u0=(0.2,), fail_rules=(0, 1)), None,
+                         fallback="keep")
+    keep.update(rb, x, (r, r_next))
+    assert np.allclose(keep.control(rb, x, (r, r_next))[0], 0.0)
