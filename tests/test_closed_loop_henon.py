@@ -38,3 +38,13 @@ def test_certified_input_bound_holds_at_every_design_state(rho, zeta):
     bounded = t[(t["design"] == "certified") & t["input_bound"]]
     assert len(bounded) > 50
     assert np.all(np.abs(bounded["u_lin1"].to_numpy()) <= zeta * (1 + 1e-6))
+
+
+def test_paper_literal_augmented_design_never_releases_a_gain():
+    # regression: a rounding-level "decrease" (1e-17) with spectral radius exactly 1 once
+    # passed the gain check at k = 526 of this configuration
+    learner = efuzzy.make("learner", "ss-fbem", rho=0.3, rls_update="active")
+    designer = efuzzy.make("designer", "fuzzy-lyapunov", zeta=1.1, affine="augmented")
+    res = efuzzy.simulate("henon", learner, designer, bands=BANDS)
+    assert res.metrics["certified_fraction"] == 0.0
+    assert (res.trajectory["u1"] == 0.0).all()

@@ -13,7 +13,10 @@ how a certified point becomes gains and which closed-loop facts it claims
    claims include every ``A^i + B^i K^i`` with its own ``P^i > 0``, so this also proves
    them Schur).
 
-Only a design that passes 3 and 4 carries gains.
+Only a design that passes 3 and 4 carries gains. Step 4 demands a relative decrease and a
+distance of the spectral radius from 1 of at least :data:`GAIN_CHECK_TOL`: an LMI point can
+pass step 3 by rounding alone when ``X`` is tiny (the paper-literal augmented design, whose
+eigenvalue 1 no gain moves, once produced a "decrease" of 1e-17 and a radius of exactly 1).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from .._validation import check_choice, check_range
 from ..designer import Designer
 from ..errors import ValidationError
 from ..lmi import LMIProblem, LMIStructure, TemplateProblem
-from ..lmi.certificate import Certificate, check, lyapunov_decrease
+from ..lmi.certificate import Certificate, check, lyapunov_decrease, spectral_radius
 from ..solver import Solver
 from ..types import Design, RuleBase, Solution, Status
 from ._models import AFFINE_MODES, LocalModels, local_models
@@ -38,6 +41,9 @@ __all__ = ["LMIDesigner", "INPUT_MODES", "DEFAULT_SOLVER"]
 
 INPUT_MODES = ("linear", "total")
 DEFAULT_SOLVER = "clarabel-direct"
+#: Smallest relative Lyapunov decrease and distance of the spectral radius from 1 that the
+#: direct gain check accepts (far below any genuine design, far above rounding noise).
+GAIN_CHECK_TOL = 1e-10
 
 
 def _rules_tuple(rules: Any) -> tuple[int, ...]:
@@ -237,16 +243,18 @@ class LMIDesigner(Designer):
         # (X^i is a certified diagonal block), so a decrease on all claims also proves each
         # released local closed loop Schur
         decrease = float(lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"]).min())
+        radius = float(spectral_radius(claims["G"]).max())
         extras = {
             "claims": claims, "P": lyap, "y": sol.y, "lyapunov_margin": decrease,
             "zeta_linear": zeta_lin, "iterations": sol.iterations, "models": models,
         }
-        if not decrease > 0.0:
+        if not (decrease > GAIN_CHECK_TOL and radius < 1.0 - GAIN_CHECK_TOL):
             return Design(
                 **common, status=sol.status, certified=False, margin=cert.worst,
                 message=(
                     "gain check failed after a certified LMI solution (numerically "
-                    f"ill-conditioned X?): claimed Lyapunov decrease {decrease:.3e}"
+                    f"ill-conditioned X?): claimed Lyapunov decrease {decrease:.3e}, "
+                    f"spectral radius {radius:.12f} (both must clear {GAIN_CHECK_TOL:g})"
                 ),
                 extras=extras,
             )
