@@ -225,6 +225,8 @@ def simulate(
             try:
                 records.append(loop.step())
             except DivergenceError:
+                if not records:  # not one step to measure
+                    raise
                 diverged_at = loop.k
                 break
     traj = _trajectory(records, plant.n_states, plant.n_inputs, loop.origin)

@@ -226,6 +226,10 @@ def simulate_calls(draw):
         "measurement_noise": draw(st.sampled_from([0.0, 1e-3])),
         "seed": draw(st.integers(0, 3)), "on_invalid": draw(st.sampled_from(["raise", "skip"])),
     }
+    if draw(st.integers(0, 5)) == 0:  # a start the plant diverges from, at once or later
+        args["x0"] = draw(st.sampled_from([[1e300, 1e300, 0.0], [1e200, 0.0, 0.0],
+                                           [5.0, 5.0, 5.0]]))[: 3 if args["plant"] ==
+                                                               "henon-3d" else 2]
     optional = {"x0": st.lists(FLOATS, max_size=3), "setpoint": st.lists(FLOATS, max_size=3),
                 "bands": st.lists(FLOATS, max_size=3), "process_noise": FLOATS}
     for _ in range(draw(st.sampled_from([0, 0, 1, 2]))):

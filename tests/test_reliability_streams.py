@@ -126,6 +126,12 @@ def test_a_diverging_plant_is_a_documented_error():
     assert isinstance(info.value, EfuzzyError) and isinstance(info.value, FloatingPointError)
 
 
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
+def test_a_closed_loop_that_diverges_at_once_raises_a_documented_error():
+    with pytest.raises(DivergenceError, match="x\\(k=1\\) must be finite"):
+        efuzzy.simulate("henon", "ss-fbem", steps=10, control=None, x0=[1e300, 1e300])
+
+
 def test_the_prediction_experiment_takes_the_policy():
     config = {"experiment": "prediction",
               "plugins": {"plant": {"name": "henon", "params": {}},
