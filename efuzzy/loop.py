@@ -38,6 +38,9 @@ __all__ = ["ClosedLoop", "ON_INVALID", "TRACKING"]
 
 ON_INVALID = ("raise", "skip")
 TRACKING = ("feedforward", "shift")
+#: A plant state with an entry this large (or non-finite) ends the run as diverged, before
+#: squares of it overflow in the learner's update.
+DIVERGENCE_BOUND = 1e12
 
 
 class ClosedLoop:
@@ -168,9 +171,10 @@ class ClosedLoop:
             skipped=not valid,
         )
         x_next = self.plant.step(k, x, u)
-        if not np.all(np.isfinite(x_next)):
+        if not np.all(np.abs(x_next) < DIVERGENCE_BOUND):  # also False for NaN
             raise DivergenceError(
-                f"the plant state x(k={k + 1}) must be finite, got {x_next}: the plant diverged")
+                f"the plant state x(k={k + 1}) = {x_next} is not finite or beyond "
+                f"{DIVERGENCE_BOUND:g}: the plant diverged")
         if self.process_noise:
             x_next = x_next + self._rng.normal(0.0, self.process_noise, x_next.shape)
         self._prev = (e, u) if valid else None

@@ -89,7 +89,12 @@ def _metrics(
     window = slice(k_on, k_off)
     status = traj["design"].iloc[window]
     attempted = status.isin(["certified", "relaxed", "failed"])
-    if k_off > k_on:
+    if k_off > k_on and len(X) <= k_on:  # diverged before the controller came on
+        nan = float("nan")
+        out.update(settling_steps=None, energy=float("inf"), max_abs_u=nan,
+                   max_abs_u_linear=nan, certified_fraction=nan, designs=0, design_failures=0,
+                   relaxed_designs=0, final_error=float("inf"))
+    elif k_off > k_on:
         if bands is None:
             reach = np.max(np.abs(X[:k_on]), axis=0) if k_on > 0 else np.ones(n)
             bands = 0.02 * reach

@@ -108,3 +108,12 @@ def test_designer_is_never_handed_the_plant():
 def test_window_outside_run_is_rejected():
     with pytest.raises(ValidationError, match="control must be"):
         run(steps=100, control=(50, 200))
+
+
+def test_divergence_before_the_window_is_measured_not_raised():
+    res = efuzzy.simulate(efuzzy.make("plant", "henon", alpha=3.0), "ss-fbem", PerRuleLQR(),
+                          steps=600, control=(500, 600))
+    m = res.metrics
+    assert m["diverged_at"] is not None and m["diverged_at"] < 500
+    assert m["settling_steps"] is None and m["energy"] == float("inf")
+    assert len(res.trajectory) == m["diverged_at"]

@@ -49,7 +49,8 @@ class SSFBeM(Learner):
         Maximum granule width, eq. (exp), in granulation coordinates.
     input_matrix : (n, m) array or None
         Known input matrix ``B`` common to all rules (default ``[1, 0, ..., 0]^T``, as in the
-        paper). Ignored (except for its column count) when ``input_model="learned"``.
+        paper). With ``input_model="learned"`` it is the initial guess of a new rule's
+        ``B^i`` (which inherits its neighbour's otherwise); without it that guess is zero.
     input_model : {"known", "learned"}
         ``"known"``: regress ``x(k+1) - B u(k)`` on ``phi = [1, x(k)]``; ``"learned"``:
         regress ``x(k+1)`` on ``phi = [1, x(k), u(k)]`` so each rule learns its own ``B^i``.
@@ -339,6 +340,8 @@ class SSFBeM(Learner):
             if self.init_model == "paper":
                 safe = np.where(x != 0.0, x, 1.0)
                 theta[0] = np.where(x != 0.0, target / safe, target)
+            if self.input_model == "learned" and self.input_matrix is not None:
+                theta[1 + self._n :] = self.input_matrix.T  # prior guess of B^i
         if self.init_covariance == "inherit" and nearest is not None:
             prior = prior + self._P[nearest]
         return theta[None], prior[None]
