@@ -34,6 +34,7 @@ nav:
       - Learner: notes/learner.md
       - LMI side: notes/lmi.md
       - Study runner: notes/study.md
+      - Control of the new plants: notes/plants-control.md
   - Studies: studies.md
   - Performance: performance.md
   - Reliability: reliability.md
