@@ -171,3 +171,11 @@ def test_the_audit_catches_a_controller_that_applies_a_failed_design(monkeypatch
                           fallback="withhold")
     report = audit(res.trajectory, audited.log, replay, fallback="withhold")
     assert report.certified == 0 and report.uncertified_applied > 0
+
+
+def test_idle_fault_injectors_pass_the_conformance_suites():
+    from efuzzy.testing import check_component
+    from efuzzy.testing.faults import SensorFaults
+
+    check_component(FaultySolver)  # rate 0: the wrapped solver, untouched
+    check_component(SensorFaults)

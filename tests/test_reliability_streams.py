@@ -128,7 +128,7 @@ def test_a_diverging_plant_is_a_documented_error():
 
 @pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning")
 def test_a_closed_loop_that_diverges_at_once_raises_a_documented_error():
-    with pytest.raises(DivergenceError, match="x\\(k=1\\) must be finite"):
+    with pytest.raises(DivergenceError, match=r"x\(k=1\).*diverged"):
         efuzzy.simulate("henon", "ss-fbem", steps=10, control=None, x0=[1e300, 1e300])
 
 
