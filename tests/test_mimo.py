@@ -90,15 +90,24 @@ def identification_data():
     return data
 
 
-def test_learned_input_matrix_stays_zero_without_excitation():
-    """With u = 0 before k_on the data carry no information about B: B^i stays at 0, so no
-    design can stabilise and the controller never acts (why the excitation data are needed)."""
+def test_learned_input_matrix_stays_zero_without_excitation_or_prior():
+    """With u = 0 before k_on the data carry no information about B: from a zero guess B^i
+    stays at 0, so no design can stabilise and the controller never acts."""
     learner = efuzzy.make("learner", "ss-fbem", rho=0.3, rls_update="active",
-                          input_model="learned", input_matrix=B_TRUE)
+                          input_model="learned")
     res = efuzzy.simulate(plant(), learner, "fuzzy-lyapunov", steps=560, control=(500, 560),
                           setpoint=X_STAR)
     assert np.all(learner.rule_base().B == 0.0)
     assert res.metrics["settling_steps"] is None and res.metrics["max_abs_u"] == 0.0
+
+
+def test_learned_input_matrix_starts_from_the_given_prior_and_controls():
+    learner = efuzzy.make("learner", "ss-fbem", rho=0.3, rls_update="active",
+                          input_model="learned", input_matrix=B_TRUE)
+    res = efuzzy.simulate(plant(), learner, "fuzzy-lyapunov", steps=560, control=(500, 560),
+                          setpoint=X_STAR)
+    assert np.abs(learner.rule_base().B - B_TRUE).max() > 0.0  # learnt from closed-loop data
+    assert res.metrics["settling_steps"] is not None
 
 
 @pytest.mark.parametrize("name", DESIGNERS)
