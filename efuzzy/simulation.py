@@ -32,7 +32,8 @@ class SimulationResult:
     Attributes
     ----------
     trajectory : one row per step ``k``: states ``x1..xn``, inputs ``u1..um`` and their linear
-        parts ``u_lin1..``, ``rules``, ``active``, ``design`` (status), ``margin``,
+        parts ``u_lin1..``, ``rules``, ``active``, ``design`` (``off``, ``skipped`` or the
+        controller's step status), ``design_message`` (why a design failed), ``margin``,
         ``solve_time``, ``input_bound``, one-step estimates ``xhat1..`` of ``x(k+1)``.
     metrics : ``rules``, ``rmse``, ``settling_steps``, ``energy``, ``max_abs_u``,
         ``max_abs_u_linear``, ``certified_fraction`` and design counters.
@@ -62,7 +63,9 @@ def _trajectory(
     cols["rules"] = [r["rules"] for r in records]
     cols["active"] = [r["active"] for r in records]
     designs = [r["design"] for r in records]
-    cols["design"] = [d.status if d is not None else "off" for d in designs]
+    cols["design"] = [d.status if d is not None else "skipped" if r["skipped"] else "off"
+                      for d, r in zip(designs, records, strict=True)]
+    cols["design_message"] = [d.message if d is not None else "" for d in designs]
     cols["margin"] = [d.margin if d is not None else np.nan for d in designs]
     cols["solve_time"] = [d.solve_time if d is not None else 0.0 for d in designs]
     cols["input_bound"] = [bool(d.input_bound) if d is not None else False for d in designs]
