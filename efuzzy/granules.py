@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["evaluate", "in_expansion_region", "similarity", "activations"]
+__all__ = ["evaluate", "in_expansion_region", "similarity", "activations", "normalise"]
 
 
 def evaluate(
@@ -39,12 +39,20 @@ def evaluate(
         a width ``L - z = -(z - L)`` or ``z - l`` of at most ``rho`` exactly in floating
         point (the form ``z >= L - rho`` can exceed it by a rounding error).
     """
+    # |dl| + |du| + 2 |dl + du|, accumulated in place (same operations and order as the
+    # formula, so bit-identical; fewer temporaries: this runs several times per time step)
     dl = z - lower
     du = z - upper
-    dist = np.abs(dl) + np.abs(du) + 2.0 * np.abs(dl + du)
-    s = 1.0 - dist.sum(axis=1) / (6.0 * z.shape[0])
-    inside = ((du >= -rho) & (dl <= rho)).all(axis=1)
-    return s, inside
+    dist = np.abs(dl)
+    dist += np.abs(du)
+    mid = dl + du
+    np.abs(mid, out=mid)
+    mid *= 2.0
+    dist += mid
+    s = 1.0 - np.add.reduce(dist, axis=1) / (6.0 * z.shape[0])
+    inside = du >= -rho
+    inside &= dl <= rho
+    return s, np.logical_and.reduce(inside, axis=1)
 
 
 def in_expansion_region(
@@ -94,7 +102,12 @@ def activations(
     mu : (c,) raw activations.
     mu_r : (c,) normalised activations (sum to 1 whenever a rule is active).
     """
-    s, inside = evaluate(z, lower, upper, rho)
+    return normalise(*evaluate(z, lower, upper, rho))
+
+
+def normalise(s: np.ndarray, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Raw and normalised activations from the output of :func:`evaluate` (see
+    :func:`activations`)."""
     mu = np.where(inside, np.maximum(s, 0.0), 0.0)
     total = mu.sum()
     mu_r = mu / total if total > 0.0 else mu

@@ -29,6 +29,9 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+_set = object.__setattr__
+
+
 @dataclass(frozen=True, eq=False)
 class RuleBase:
     """Immutable snapshot of an evolving fuzzy state-space model.
@@ -62,10 +65,11 @@ class RuleBase:
 
     def __post_init__(self) -> None:
         for name in ("lower", "upper", "a0", "A", "B", "offset", "scale"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
+            _set(self, name, _frozen(getattr(self, name)))
         rev = np.array(self.revision, dtype=np.int64, copy=True)
         rev.setflags(write=False)
-        object.__setattr__(self, "revision", rev)
+        _set(self, "revision", rev)
+        _set(self, "_memo", None)
 
     @property
     def n_rules(self) -> int:
@@ -89,23 +93,42 @@ class RuleBase:
         """Map a state to granulation coordinates."""
         return (np.asarray(x, dtype=float) - self.offset) / self.scale
 
+    def _evaluated(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Similarities, eq. (sss), and normalised activations, eq. (boundc), of ``x``.
+
+        Memoised for the last state asked about: the controller and the loop query the same
+        state several times per step, and the snapshot never changes. Read-only arrays.
+        """
+        xv = np.asarray(x, dtype=float)
+        key = (xv.shape, xv.tobytes())
+        memo = self._memo
+        if memo is None or memo[0] != key:
+            z = (xv - self.offset) / self.scale
+            s, inside = granules.evaluate(z, self.lower, self.upper, self.rho)
+            mu_r = granules.normalise(s, inside)[1]
+            s.setflags(write=False)
+            mu_r.setflags(write=False)
+            memo = (key, s, mu_r)
+            _set(self, "_memo", memo)
+        return memo[1], memo[2]
+
     def activations(self, x: np.ndarray) -> np.ndarray:
         """Normalised activations ``mu^ir`` of state ``x``, eq. (boundc); all zero if none."""
         if self.n_rules == 0:
             return np.zeros(0)
-        z = self.granule_coordinates(x)
-        return granules.activations(z, self.lower, self.upper, self.rho)[1]
+        return self._evaluated(x)[1].copy()
 
     def nearest(self, x: np.ndarray) -> int:
         """Index of the rule most similar to ``x`` by eq. (sss), active or not."""
         if self.n_rules == 0:
             raise ValueError("an empty rule base has no nearest rule")
-        z = self.granule_coordinates(x)
-        return int(np.argmax(granules.similarity(z, self.lower, self.upper)))
+        return int(self._evaluated(x)[0].argmax())
 
     def active(self, x: np.ndarray) -> np.ndarray:
         """Indices of the rules active at ``x`` (``mu^ir > 0``), in increasing order."""
-        return np.flatnonzero(self.activations(x) > 0.0)
+        if self.n_rules == 0:
+            return np.zeros(0, dtype=np.intp)
+        return np.flatnonzero(self._evaluated(x)[1] > 0.0)
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | None:
         """One-step estimate, or None if no rule is active at ``x``.

@@ -156,6 +156,13 @@ class SSFBeM(Learner):
         self._c = 0
         self.n_created = 0
         self.n_samples = 0
+        self._memo: tuple[bytes, np.ndarray, np.ndarray] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle without the evaluation memo of :meth:`_evaluate` (derived data)."""
+        state = self.__dict__.copy()
+        state["_memo"] = None
+        return state
 
     # ------------------------------------------------------------------ state
     def _allocate(self, n: int, m: int) -> None:
@@ -191,12 +198,13 @@ class SSFBeM(Learner):
     # ------------------------------------------------------------ validation
     @staticmethod
     def _vector(name: str, value: Any, size: int | None) -> np.ndarray:
-        # fast path for the common case; as_vector gives the full checks and messages
+        # fast path for the common case (a finite x.x means every entry is finite; an
+        # overflowing one falls through); as_vector gives the full checks and messages
         if (
             type(value) is np.ndarray
             and value.dtype == np.float64
             and value.shape == (size,)
-            and np.isfinite(value).all()
+            and math.isfinite(value.dot(value))
         ):
             return value
         return as_vector(name, value, size)
@@ -227,8 +235,8 @@ class SSFBeM(Learner):
     # --------------------------------------------------------------- helpers
     def _regressor(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.input_model == "learned":
-            return np.concatenate(([1.0], x, u))
-        return np.concatenate(([1.0], x))
+            return np.concatenate((_ONE, x, u))
+        return np.concatenate((_ONE, x))
 
     def _target(self, u: np.ndarray, x_next: np.ndarray) -> np.ndarray:
         return x_next if self.input_model == "learned" else x_next - self._B @ u
@@ -237,8 +245,22 @@ class SSFBeM(Learner):
         return x if self.coordinates == "raw" else (x - self._offset) / self._scale
 
     def _evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Similarities and expansion-region memberships of ``z``, eqs. (sss), (exp).
+
+        Memoised for the last point until the granules change: in a stream (and in the
+        closed loop) ``predict_one(x(k))`` and the next ``learn_one(x(k), ...)`` evaluate the
+        same point on the same granules. The arrays returned are read-only.
+        """
+        key = z.tobytes()
+        memo = self._memo
+        if memo is not None and memo[0] == key:
+            return memo[1], memo[2]
         c = self._c
-        return granules.evaluate(z, self._lower[:c], self._upper[:c], self.rho)
+        s, inside = granules.evaluate(z, self._lower[:c], self._upper[:c], self.rho)
+        s.setflags(write=False)
+        inside.setflags(write=False)
+        self._memo = (key, s, inside)
+        return s, inside
 
     @staticmethod
     def _normalised(s: np.ndarray, inside: np.ndarray) -> np.ndarray:
@@ -264,10 +286,13 @@ class SSFBeM(Learner):
         s, inside = self._evaluate(self._granulate(x))
         phi = self._regressor(x, u)
         theta = self._theta[: self._c]
-        if inside.any() and self.estimate == "blend":
+        i = int(np.where(inside, s, -np.inf).argmax())  # inside whenever any rule is
+        if not inside[i]:
+            y = phi @ theta[int(s.argmax())]
+        elif self.estimate == "blend":
             y = self._normalised(s, inside) @ (phi @ theta[inside])
         else:
-            y = phi @ theta[int(np.argmax(np.where(inside, s, -np.inf) if inside.any() else s))]
+            y = phi @ theta[i]
         return y if self.input_model == "learned" else y + self._B @ u
 
     def learn_one(self, x: Any, u: Any, x_next: Any) -> None:
@@ -295,7 +320,7 @@ class SSFBeM(Learner):
         target = self._target(u, x_next)
         if self._c:
             s, inside = self._evaluate(z)
-            winner = int(np.argmax(np.where(inside, s, -np.inf)))
+            winner = int(np.where(inside, s, -np.inf).argmax())
             active = bool(inside[winner])  # the argmax is inside whenever any rule is
         else:
             s, inside, active = None, None, False
@@ -310,7 +335,7 @@ class SSFBeM(Learner):
                 w, shared = self._normalised(s, inside), self.rls_update == "global"
             theta, P, trace0 = self._theta[idx], self._P[idx], self._trace0[idx]
         theta, P = self._rls(theta, P, trace0, phi, target, w, shared)
-        if not math.isfinite(theta.sum() + P.sum()):
+        if not math.isfinite(np.add.reduce(theta, None) + np.add.reduce(P, None)):
             if before is not None:
                 self.__dict__.clear()
                 self.__dict__.update(before)
@@ -325,6 +350,7 @@ class SSFBeM(Learner):
             self._rev[idx] += 1
         else:
             self._append(z, theta[0], P[0], trace0[0])
+        self._memo = None  # the granules changed
         self.n_samples += 1
 
     def _initial(
@@ -432,7 +458,7 @@ class SSFBeM(Learner):
         if self.input_model == "learned":
             B = theta[:, 1 + n :, :].transpose(0, 2, 1)
         else:
-            B = np.broadcast_to(self._B, (c, n, m))
+            B = np.repeat(self._B[None], c, axis=0)
         return RuleBase(
             self._lower[:c], self._upper[:c], a0, A, B, self._rev[:c], self.rho,
             self._offset, self._scale, self.estimate,
