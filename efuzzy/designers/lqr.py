@@ -34,7 +34,7 @@ __all__ = ["LQR"]
 def _weight(name: str, value: Any, definite: bool) -> float | np.ndarray | None:
     if value is None:
         return None
-    if np.ndim(value) == 0:
+    if np.isscalar(value):  # np.ndim would raise on ragged input such as [None, []]
         return check_range(name, value, 0.0, low_open=definite)
     w = as_matrix(name, value, (None, None))
     if w.shape[0] != w.shape[1] or not np.allclose(w, w.T):
