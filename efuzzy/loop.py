@@ -142,7 +142,7 @@ class ClosedLoop:
         """Advance one step; return the step's record (state, input, design, estimate)."""
         k, x = self.k, self.x
         e = self._measure()
-        valid = bool(np.all(np.isfinite(e)))
+        valid = bool(np.isfinite(e).all())
         if not valid and self.on_invalid == "raise":
             raise ValidationError(
                 f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
@@ -171,7 +171,7 @@ class ClosedLoop:
             skipped=not valid,
         )
         x_next = self.plant.step(k, x, u)
-        if not np.all(np.abs(x_next) < DIVERGENCE_BOUND):  # also False for NaN
+        if not (np.abs(x_next) < DIVERGENCE_BOUND).all():  # also False for NaN
             raise DivergenceError(
                 f"the plant state x(k={k + 1}) = {x_next} is not finite or beyond "
                 f"{DIVERGENCE_BOUND:g}: the plant diverged")

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..lmi.template import BlockFamily, T
 
-__all__ = ["family"]
+__all__ = ["family", "names"]
 
 
 def _lyapunov(A, B, X, Q):
@@ -76,3 +76,10 @@ def family(kind: str, n: int, m: int) -> BlockFamily:
     }
     fn, data, variables = specs[kind]
     return BlockFamily(kind, fn, data, variables)
+
+
+@functools.cache
+def names(prefix: str, c: int) -> tuple[str, ...]:
+    """``("X0", ..., "X{c-1}")``: the global variable names of ``c`` rules (cached, the
+    gains of every design look them up)."""
+    return tuple(f"{prefix}{i}" for i in range(c))

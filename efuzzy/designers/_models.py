@@ -72,24 +72,31 @@ class LocalModels:
         return self.B.shape[2]
 
 
-def _rules(rule_base: RuleBase, rules: Any) -> np.ndarray:
+def _rules(rule_base: RuleBase, rules: Any) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The rule indices as an array and as a tuple, validated."""
     idx = np.asarray(rules)
-    if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+    if idx.ndim != 1 or (idx.size and idx.dtype.kind not in "iu"):
         raise ValidationError(f"rules must be a 1-D array of rule indices, got {rules!r}")
     if idx.size == 0:
         raise ValidationError("rules is empty: no active rule to design for")
     c = rule_base.n_rules
-    if idx.min() < 0 or idx.max() >= c:
-        raise ValidationError(f"rules must be indices in [0, {c}), got {idx.tolist()}")
-    if idx.size > 1 and np.unique(idx).size != idx.size:
-        raise ValidationError(f"rules must not repeat an index, got {idx.tolist()}")
-    return idx.astype(np.intp, copy=False)
+    listed = tuple(idx.tolist())  # Python ints: cheaper than numpy for a few indices
+    if min(listed) < 0 or max(listed) >= c:
+        raise ValidationError(f"rules must be indices in [0, {c}), got {list(listed)}")
+    if len(listed) > 1 and len(set(listed)) != len(listed):
+        raise ValidationError(f"rules must not repeat an index, got {list(listed)}")
+    return idx.astype(np.intp, copy=False), listed
+
+
+def _largest(arr: np.ndarray) -> float:
+    """``max |arr|`` (0 for an empty array; NaN if any entry is NaN)."""
+    return np.maximum.reduce(np.abs(arr), axis=None, initial=0.0)
 
 
 def _check_models(idx: np.ndarray, **arrays: np.ndarray) -> None:
     """Refuse non-finite or badly scaled local models, naming the rules concerned."""
     for name, arr in arrays.items():
-        if np.abs(arr).max(initial=0.0) <= MAX_ENTRY:  # False for NaN and inf as well
+        if _largest(arr) <= MAX_ENTRY:  # False for NaN and inf as well
             continue
         flat = arr.reshape(len(idx), -1)
         bad = ~np.isfinite(flat).all(axis=1)
@@ -112,9 +119,9 @@ def _offsets(B: np.ndarray, a0: np.ndarray) -> np.ndarray:
     """
     if B.shape[2] == 1:
         b = B[:, :, 0]
-        bb = (b * b).sum(axis=1)
-        ba = (b * a0).sum(axis=1)
-        return (-np.divide(ba, bb, out=np.zeros_like(ba), where=bb > 0))[:, None]
+        bb = np.add.reduce(b * b, axis=1)
+        ba = np.add.reduce(b * a0, axis=1)
+        return (-np.divide(ba, bb, out=np.zeros(ba.shape), where=bb > 0))[:, None]
     return -np.einsum("cmn,cn->cm", np.linalg.pinv(B), a0)
 
 
@@ -129,7 +136,7 @@ def local_models(rule_base: Any, x: Any, rules: Any, affine: str) -> LocalModels
     """
     if not isinstance(rule_base, RuleBase):
         raise ValidationError(f"rule_base must be an efuzzy RuleBase, got {type(rule_base)}")
-    idx = _rules(rule_base, rules)
+    idx, rules_t = _rules(rule_base, rules)
     n = rule_base.n_states
     try:
         xv = np.asarray(x, dtype=float).reshape(-1)
@@ -137,14 +144,13 @@ def local_models(rule_base: Any, x: Any, rules: Any, affine: str) -> LocalModels
         raise ValidationError(f"x must be a numeric state vector, got {x!r}") from None
     if xv.shape != (n,):
         raise ValidationError(f"x must have length {n} (the state dimension), got {xv.shape}")
-    if not np.abs(xv).max(initial=0.0) <= MAX_ENTRY:  # catches NaN and inf too
+    if not _largest(xv) <= MAX_ENTRY:  # catches NaN and inf too
         raise ValidationError(
             f"x must be finite and within +-{MAX_ENTRY:g} (rescale the states), got {xv.tolist()}"
         )
     a0, A, B = rule_base.a0[idx], rule_base.A[idx], rule_base.B[idx]
     _check_models(idx, a0=a0, A=A, B=B)
     c, m = len(idx), B.shape[2]
-    rules_t = tuple(idx.tolist())
     if affine == "augmented":
         At = np.zeros((c, n + 1, n + 1))
         At[:, 0, 0] = 1.0

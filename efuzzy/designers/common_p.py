@@ -22,7 +22,7 @@ import numpy as np
 from .._validation import check_choice
 from ..lmi import Binding, LMIProblem, TemplateProblem
 from ..types import RuleBase
-from ._blocks import family
+from ._blocks import family, names
 from ._lmi import LMIDesigner
 from ._models import LocalModels, local_models
 
@@ -95,7 +95,7 @@ class CommonP(LMIDesigner):
     ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
         c, st = models.n_rules, problem.structure
         P = np.linalg.inv(y[st.gather_index(("X",))][0])
-        M = y[st.gather_index(tuple(f"M{i}" for i in range(c)))]
+        M = y[st.gather_index(names("M", c))]
         K = M @ P
         i, j = self._pairs(c).T
         G = 0.5 * (models.A[i] + models.B[i] @ K[j] + models.A[j] + models.B[j] @ K[i])

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..lmi import Binding, LMIProblem, TemplateProblem
-from ._blocks import family
+from ._blocks import family, names
 from ._lmi import LMIDesigner
 from ._models import LocalModels
 
@@ -65,9 +65,9 @@ class FengRelaxed(LMIDesigner):
         self, problem: LMIProblem, y: np.ndarray, models: LocalModels
     ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
         c, st = models.n_rules, problem.structure
-        X = y[st.gather_index(tuple(f"X{i}" for i in range(c)))]
-        Z = y[st.gather_index(tuple(f"Z{i}" for i in range(c)))]
-        Q = y[st.gather_index(tuple(f"Q{i}" for i in range(c)))]
+        X = y[st.gather_index(names("X", c))]
+        Z = y[st.gather_index(names("Z", c))]
+        Q = y[st.gather_index(names("Q", c))]
         K = Q @ np.linalg.inv(Z)
         P = np.linalg.inv(X)
         i, j, k = np.array(list(product(range(c), repeat=3))).T

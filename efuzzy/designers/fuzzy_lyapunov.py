@@ -27,7 +27,7 @@ import numpy as np
 
 from .._validation import check_choice
 from ..lmi import Binding, LMIProblem, TemplateProblem
-from ._blocks import family
+from ._blocks import family, names
 from ._lmi import LMIDesigner
 from ._models import LocalModels
 
@@ -91,8 +91,8 @@ class FuzzyLyapunov(LMIDesigner):
         self, problem: LMIProblem, y: np.ndarray, models: LocalModels
     ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
         c, st = models.n_rules, problem.structure
-        X = y[st.gather_index(tuple(f"X{i}" for i in range(c)))]
-        Q = y[st.gather_index(tuple(f"Q{i}" for i in range(c)))]
+        X = y[st.gather_index(names("X", c))]
+        Q = y[st.gather_index(names("Q", c))]
         P = np.linalg.inv(X)
         K = Q @ P
         G = models.A + models.B @ K

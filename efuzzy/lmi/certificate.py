@@ -56,7 +56,7 @@ def check(problem: LMIProblem, y: np.ndarray | None) -> Certificate:
     index, factor = st.padded_gather
     s = problem._svec_values_padded(y)
     margins = np.linalg.eigvalsh(s[index] * factor)[:, 0] - problem.margin
-    b = int(np.argmin(margins))
+    b = int(margins.argmin())
     worst = float(margins[b])
     ok = bool(worst >= 0.0)
     name = st.block_names[b]

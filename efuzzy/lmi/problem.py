@@ -89,6 +89,12 @@ class VariableBlock:
         return out
 
 
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the 1-D array ``a`` is finite (a finite ``a . a`` proves it
+    in one BLAS call; only an overflowing one needs the entry-wise test)."""
+    return math.isfinite(a.dot(a)) or bool(np.isfinite(a).all())
+
+
 def _layout(specs: Sequence[tuple[str, str, tuple[int, int]]]) -> tuple[VariableBlock, ...]:
     blocks, start, seen = [], 0, set()
     for name, kind, shape in specs:
@@ -151,19 +157,19 @@ class LMIStructure:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_groups", groups)
 
-    @property
+    @functools.cached_property
     def n_var(self) -> int:
         return self.variables[-1].stop if self.variables else 0
 
-    @property
+    @functools.cached_property
     def n_rows(self) -> int:
         return int(self.row_offsets[-1])
 
-    @property
+    @functools.cached_property
     def nnz(self) -> int:
         return int(self.indices.size)
 
-    @property
+    @functools.cached_property
     def n_blocks(self) -> int:
         return len(self.block_sizes)
 
@@ -264,7 +270,7 @@ class LMIProblem:
             raise ValidationError(f"G_data must have length nnz = {st.nnz}, got {g_data.shape}")
         if g0.shape != (st.n_rows,):
             raise ValidationError(f"g0 must have length n_rows = {st.n_rows}, got {g0.shape}")
-        if not (np.isfinite(g_data).all() and np.isfinite(g0).all()):
+        if not (_all_finite(g_data) and _all_finite(g0)):
             raise ValidationError("G_data and g0 must be finite (no NaN or inf)")
         margin = float(self.margin)
         if not (math.isfinite(margin) and margin >= 0.0):

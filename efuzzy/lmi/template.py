@@ -137,6 +137,9 @@ class Binding:
     names: Sequence[str]
 
 
+_ONE = np.ones(1)
+_ONE.setflags(write=False)
+
 #: Below this many entries the data -> problem maps are stored dense (faster for small
 #: problems); above, sparse CSR.
 DENSE_LIMIT = 5_000
@@ -280,7 +283,7 @@ class TemplateProblem:
         meta: Mapping[str, Any] | None = None,
     ) -> LMIProblem:
         """A problem with the global ``data`` arrays (``{name: array of its shape}``)."""
-        parts = [np.ones(1)]
+        parts = [_ONE]
         for name, shape in self.data_shapes.items():
             arr = np.asarray(data[name], dtype=float)
             if arr.shape != shape:
