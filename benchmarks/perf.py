@@ -66,11 +66,14 @@ from efuzzy.controller import PDCController
 from efuzzy.designers._models import LocalModels
 from efuzzy.lmi import LMIProblem
 from efuzzy.lmi.certificate import check, lyapunov_decrease, spectral_radius
+from efuzzy.lmi.svec import triu_indices
 from efuzzy.loop import ClosedLoop
 from efuzzy.simulation import run_experiment
 from efuzzy.solver import Solver
+from efuzzy.solvers.cvxpy_backend import CVXPY_STATUS
 from efuzzy.study import load as load_study
 from efuzzy.testing.checks_designer import rule_base as make_rule_base
+from efuzzy.types import Solution, Status
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: cvxpy's DPP compilation grows steeply with the number of LMI blocks (common-p, c = 30,
@@ -159,38 +162,57 @@ def clarabel_floor(problem: LMIProblem, solver: Solver) -> Callable[[], Any]:
     return lambda: clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
 
 
-def naive_port(models: LocalModels, zeta: float | None, target: float) -> Callable[[], Any]:
-    """The fuzzy-Lyapunov LMIs (LMI1) + (LMIxxxx) as a straightforward cvxpy transcription:
-    one variable per ``X^i`` and ``Q^j``, ``cp.bmat`` blocks, a new problem every call."""
-    import cvxpy as cp
+class NaivePort(Solver):
+    """The fuzzy-Lyapunov LMIs (LMI1) + (LMIxxxx) as a straightforward cvxpy transcription,
+    rebuilt at every call: one ``cp.Variable`` per ``X^i`` and ``Q^j`` and ``cp.bmat``
+    blocks, as a port of the paper's YALMIP code reads. It takes the designer's data from
+    ``problem.meta`` (so it serves ``fuzzy-lyapunov`` with ``pairs="all"`` only) and returns
+    ``y`` in the problem's layout, so the designer's certificate checks it as any point."""
 
-    c, n, m = models.n_rules, models.n_design, models.n_inputs
-    A, B, x = models.A, models.B, models.x
+    def solve(self, problem: LMIProblem) -> Solution:
+        import cvxpy as cp
 
-    def build_and_solve():
+        models: LocalModels = problem.meta["models"]
+        zeta2 = np.where(problem.meta["zeta_linear"] > 0, problem.meta["zeta_linear"], 0.0) ** 2
+        bounded = "LMIxxxx.state[0]" in problem.structure.block_names
+        c, n, m = models.n_rules, models.n_design, models.n_inputs
+        A, B, x, t = models.A, models.B, models.x, problem.target
+        t0 = time.perf_counter()
         X = [cp.Variable((n, n), symmetric=True) for _ in range(c)]
         Q = [cp.Variable((m, n)) for _ in range(c)]
         cons = []
         for i in range(c):
             for j in range(c):
                 H = A[i] @ X[i] + B[i] @ Q[j]
-                cons.append(cp.bmat([[X[i], H.T], [H, X[i]]]) >> target * np.eye(2 * n))
-                if zeta is not None:
-                    cons.append(cp.bmat([[X[i], Q[j].T], [Q[j], zeta**2 * np.eye(m)]])
-                                >> target * np.eye(n + m))
-            if zeta is not None:
+                cons.append(cp.bmat([[X[i], H.T], [H, X[i]]]) >> t * np.eye(2 * n))
+                if bounded:
+                    cons.append(cp.bmat([[X[i], Q[j].T], [Q[j], zeta2[j] * np.eye(m)]])
+                                >> t * np.eye(n + m))
+            if bounded:
                 cons.append(cp.bmat([[np.ones((1, 1)), x[None, :]], [x[:, None], X[i]]])
-                            >> target * np.eye(n + 1))
+                            >> t * np.eye(n + 1))
         prob = cp.Problem(cp.Minimize(0), cons)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
-                prob.solve(solver="CLARABEL", max_iter=100, warm_start=False)
-        except cp.SolverError:
-            return "solver_error"
-        return prob.status
-
-    return build_and_solve
+                prob.solve(solver="CLARABEL", max_iter=100, tol_feas=1e-8, tol_gap_abs=1e-8,
+                           tol_gap_rel=1e-8, warm_start=False)
+        except cp.SolverError as exc:
+            return Solution(Status.ERROR, None, "naive-port", "exception",
+                            time.perf_counter() - t0, 0, str(exc))
+        status = CVXPY_STATUS.get(str(prob.status), Status.ERROR)
+        y = None
+        if status.has_solution and all(v.value is not None for v in X + Q):
+            y = np.zeros(problem.n_var)
+            rows, cols, _ = triu_indices(n)
+            blocks = problem.variables
+            for i in range(c):
+                start = blocks[f"X{i}"].start
+                y[start:start + rows.size] = X[i].value[rows, cols]
+                y[blocks[f"Q{i}"].start:blocks[f"Q{i}"].stop] = Q[i].value.ravel()
+        else:
+            status = Status.INFEASIBLE if status is Status.INFEASIBLE else Status.ERROR
+        return Solution(status, y, "naive-port", str(prob.status), time.perf_counter() - t0)
 
 
 # ------------------------------------------------------------------ design
@@ -214,6 +236,7 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
     dpp = efuzzy.make("solver", "clarabel", dpp=True)
     early = efuzzy.make("solver", "clarabel-direct", early_stop=1)
     strict = efuzzy.make("solver", "clarabel-direct", feasibility_tol=None)
+    loose = efuzzy.make("solver", "clarabel-direct", feasibility_tol=1e-4)
     rules = np.arange(c)
     problems = [designer.formulate(rb, x, rules) for rb, x in cases]
     fast = 5 if c <= 8 and dname == "fuzzy-lyapunov" else 2
@@ -231,12 +254,15 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
                                  for rb, x in cases], fast),
         "previous default (tol 1e-8)": ([lambda rb=rb, x=x: designer.design(rb, x, rules, strict)
                                          for rb, x in cases], fast),
+        "lever: feasibility_tol=1e-4": ([lambda rb=rb, x=x: designer.design(rb, x, rules, loose)
+                                         for rb, x in cases], fast),
     }
     if problems[0].structure.n_blocks > dpp_max_blocks:
         del methods["cvxpy DPP"]
     if dname == "fuzzy-lyapunov":
-        methods["naive cvxpy port"] = ([naive_port(p.meta["models"], designer.zeta, p.target)
-                                        for p in problems], slow)
+        naive = NaivePort()
+        methods["naive cvxpy port"] = ([lambda rb=rb, x=x: designer.design(rb, x, rules, naive)
+                                        for rb, x in cases], slow)
     return methods
 
 
@@ -306,7 +332,9 @@ LOOP_VARIANTS: dict[str, dict[str, Any]] = {
     "default (clarabel-direct)": {},
     "cvxpy rebuild (solver='clarabel')": {"solver": ("clarabel", {})},
     "cvxpy DPP (dpp=True)": {"solver": ("clarabel", {"dpp": True})},
+    "naive cvxpy port": {"solver": ("naive", {})},
     "previous default (tol 1e-8)": {"solver": ("clarabel-direct", {"feasibility_tol": None})},
+    "lever: feasibility_tol=1e-4": {"solver": ("clarabel-direct", {"feasibility_tol": 1e-4})},
     "lever: early_stop=1": {"solver": ("clarabel-direct", {"early_stop": 1})},
     "lever: reuse=True": {"designer": {"reuse": True}},
     "levers: reuse + early_stop": {"designer": {"reuse": True},
@@ -323,7 +351,7 @@ def loop_run(variant: dict[str, Any], rho: float = 0.2, zeta: float = 1.5):
         designer = efuzzy.make("designer", "fuzzy-lyapunov", zeta=zeta,
                                **variant.get("designer", {}))
         name, params = variant.get("solver", ("clarabel-direct", {}))
-        solver = efuzzy.make("solver", name, **params)
+        solver = NaivePort() if name == "naive" else efuzzy.make("solver", name, **params)
     return efuzzy.simulate("henon", learner, designer, solver, steps=600, control=(500, 600),
                            bands=BANDS)
 
@@ -353,8 +381,8 @@ def run_loop(quick: bool) -> list[dict[str, Any]]:
             "designs": m.get("designs", 0), "settling": m.get("settling_steps"),
             "certified": m.get("certified_fraction"), "energy": m.get("energy"),
             "same": "" if LOOP_VARIANTS[name].get("open") else (
-                "yes" if (m["settling_steps"], m["certified_fraction"])
-                == (base["settling_steps"], base["certified_fraction"]) else "no"),
+                "yes" if same(m["settling_steps"], base["settling_steps"])
+                and same(m["certified_fraction"], base["certified_fraction"]) else "no"),
         })
         log(f"loop {name}: {ms(med)} ms")
     return rows
@@ -380,6 +408,7 @@ def loop_markdown(rows: list[dict[str, Any]]) -> str:
 LEVER_VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "default": {},
     "previous default (feasibility_tol=None, tol 1e-8)": {"solver": {"feasibility_tol": None}},
+    "feasibility_tol=1e-4": {"solver": {"feasibility_tol": 1e-4}},
     "early_stop=1": {"solver": {"early_stop": 1}},
     "reuse=True": {"designer": {"reuse": True}},
     "reuse=True + early_stop=1": {"designer": {"reuse": True}, "solver": {"early_stop": 1}},
@@ -412,6 +441,8 @@ class _SolveClock:
 
 
 def run_levers(quick: bool, studies: tuple[str, ...] = ("table2", "robustness")) -> dict:
+    """Every lever variant on every run of ``studies`` (solver parameters apply where the
+    run uses ``clarabel-direct``)."""
     root = Path(__file__).resolve().parent.parent
     runs = [r for s in studies for r in load_study(root / "studies" / f"{s}.toml").runs()]
     if quick:
@@ -425,7 +456,9 @@ def run_levers(quick: bool, studies: tuple[str, ...] = ("table2", "robustness"))
                 cfg = copy.deepcopy(run.config)
                 cfg["params"]["history"] = False
                 for group, params in mod.items():
-                    cfg["plugins"][group]["params"].update(params)
+                    plugin = cfg["plugins"].get(group)
+                    if plugin and (group != "solver" or plugin["name"] == "clarabel-direct"):
+                        plugin["params"].update(params)
                 metrics.append(run_experiment(cfg, run.seed))
             wall = time.perf_counter() - t0
         out["variants"][name] = {"metrics": metrics, "wall": wall, "solve": clock.total}
@@ -433,15 +466,21 @@ def run_levers(quick: bool, studies: tuple[str, ...] = ("table2", "robustness"))
     return out
 
 
+def same(a: Any, b: Any) -> bool:
+    """Equal, counting two NaNs (no design attempted) as equal."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+
 def levers_markdown(res: dict[str, Any]) -> str:
     base = res["variants"]["default"]["metrics"]
     body = []
     for name, v in res["variants"].items():
         pairs = list(zip(base, v["metrics"], strict=True))
-        same_s = sum(a["settling_steps"] == b["settling_steps"] for a, b in pairs)
-        same_c = sum(a["certified_fraction"] == b["certified_fraction"] for a, b in pairs)
+        same_s = sum(same(a.get("settling_steps"), b.get("settling_steps")) for a, b in pairs)
+        same_c = sum(same(a.get("certified_fraction"), b.get("certified_fraction"))
+                     for a, b in pairs)
         diffs = [f"{b['settling_steps']} vs {a['settling_steps']}"
-                 for a, b in pairs if a["settling_steps"] != b["settling_steps"]]
+                 for a, b in pairs if not same(a.get("settling_steps"), b.get("settling_steps"))]
         body.append([
             name, f"{same_s}/{len(base)}", f"{same_c}/{len(base)}",
             f"{v['solve']:.2f}", f"{v['wall']:.1f}", "; ".join(diffs[:6]),
@@ -495,35 +534,29 @@ def fixed_rules(c: int, n: int, samples: int, seed: int = 0):
 
 
 def run_learner(quick: bool) -> dict[str, Any]:
-    samples = 1000 if quick else 4000
-    reps = 3 if quick else 5
-    out: dict[str, Any] = {}
+    """Per-sample ``learn_one`` times; every repetition visits every configuration in turn,
+    so load on the shared machine spreads over all of them."""
+    samples = 1000 if quick else 3000
+    reps = 3 if quick else 7
+    counts, dims = (10, 30, 60, 100, 300, 1000), (2, 5, 10, 20)
     # the Henon stream at rho = 0.1 (the paper's 60-rule row of Table 1)
     stream = henon_stream(600 + reps * samples)
     u = np.zeros(1)
-    learner = efuzzy.make("learner", "ss-fbem", rho=0.1)
+    henon = efuzzy.make("learner", "ss-fbem", rho=0.1)
     for k in range(600):
-        learner.learn_one(stream[k], u, stream[k + 1])
-    start = learner.n_rules
-    times = []
+        henon.learn_one(stream[k], u, stream[k + 1])
+    start = henon.n_rules
+    out: dict[str, Any] = {"henon": {"times": []}, "rules": defaultdict(list),
+                           "dims": defaultdict(list)}
     for r in range(reps):
         lo = 600 + r * samples
-        times += per_sample(learner, stream[lo:lo + samples], stream[lo + 1:lo + samples + 1], u)
-    out["henon"] = {"rules": (start, learner.n_rules), "times": times}
-    # fixed rule counts in 2-D, and state dimensions at 60 rules
-    out["rules"], out["dims"] = {}, {}
-    for c in (10, 30, 60, 100, 300, 1000):
-        ts = []
-        for r in range(reps):
-            lrn, xs, xn, u = fixed_rules(c, 2, samples, seed=r)
-            ts += per_sample(lrn, xs, xn, u)
-        out["rules"][c] = ts
-    for n in (2, 5, 10, 20):
-        ts = []
-        for r in range(reps):
-            lrn, xs, xn, u = fixed_rules(60, n, samples, seed=r)
-            ts += per_sample(lrn, xs, xn, u)
-        out["dims"][n] = ts
+        out["henon"]["times"] += per_sample(henon, stream[lo:lo + samples],
+                                            stream[lo + 1:lo + samples + 1], u)
+        for c in counts:
+            out["rules"][c] += per_sample(*fixed_rules(c, 2, samples, seed=r))
+        for n in dims:
+            out["dims"][n] += per_sample(*fixed_rules(60, n, samples, seed=r))
+    out["henon"]["rules"] = (start, henon.n_rules)
     log("learner done")
     return out
 
@@ -806,6 +839,8 @@ def main() -> None:
     parser.add_argument("sections", nargs="*", help=f"any of {', '.join(SECTIONS)} (default: all)")
     parser.add_argument("--quick", action="store_true", help="fewer instances and repetitions")
     parser.add_argument("--out", type=Path, default=None, help="markdown file to write")
+    parser.add_argument("--studies", default="table2,robustness",
+                        help="studies of the levers section (comma-separated names in studies/)")
     args = parser.parse_args()
     unknown = sorted(set(args.sections) - set(SECTIONS))
     if unknown:
@@ -817,7 +852,9 @@ def main() -> None:
     res: dict[str, Any] = {}
     t0 = time.perf_counter()
     with threadpool_limits(1):
-        runners = {"design": run_design, "loop": run_loop, "levers": run_levers,
+        studies = tuple(args.studies.split(","))
+        runners = {"design": run_design, "loop": run_loop,
+                   "levers": lambda quick: run_levers(quick, studies),
                    "learner": run_learner, "growth": run_growth, "breakdown": run_breakdown}
         for s in sections:
             res[s] = runners[s](args.quick)
