@@ -657,7 +657,8 @@ def growth_plot(path: Path, design_rows, growth, learner) -> None:
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     if growth:
         cs = sorted(growth["rules"])
-        for key, label in (("design", "default design()"), ("floor", "raw clarabel")):
+        for key, label in (("design", "fuzzy-lyapunov default design()"),
+                           ("floor", "fuzzy-lyapunov raw clarabel")):
             ax[0, 0].plot(cs, [1e3 * growth["rules"][c][key][0] for c in cs], "o-", label=label)
         ns = sorted(growth["dims"])
         for key, label in (("design", "default design()"), ("floor", "raw clarabel")):
@@ -752,7 +753,21 @@ def design_breakdown(c: int, reps: int) -> list[tuple[str, float]]:
         rows["of the solve: Clarabel iterations"] = t_native
         for k, v in rows.items():
             stages[k].append(v)
+    replay = Replay(solver.solve(designer.formulate(rb, x, rules)))
+    for _ in range(reps):
+        stages["design() with the solve replayed (Python only, hot caches)"].append(
+            timed(lambda: designer.design(rb, x, rules, replay))[0])
     return [(k, float(np.median(v))) for k, v in stages.items()]
+
+
+class Replay(Solver):
+    """Returns one stored solution instantly: ``design()`` with it costs only its Python."""
+
+    def __init__(self, solution: Solution) -> None:
+        self.solution = solution
+
+    def solve(self, problem: LMIProblem) -> Solution:
+        return self.solution
 
 
 def loop_breakdown(reps: int) -> dict[str, dict[str, float]]:
