@@ -239,7 +239,7 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
     loose = efuzzy.make("solver", "clarabel-direct", feasibility_tol=1e-4)
     rules = np.arange(c)
     problems = [designer.formulate(rb, x, rules) for rb, x in cases]
-    fast = 5 if c <= 8 and dname == "fuzzy-lyapunov" else 2
+    fast = {1: 5, 2: 5, 4: 5, 8: 10}.get(c, 2) if dname == "fuzzy-lyapunov" else 2
     slow = 1
     methods: dict[str, Any] = {
         "default design()": ([lambda rb=rb, x=x: designer.design(rb, x, rules) for rb, x in cases],
@@ -702,62 +702,70 @@ def growth_plot(path: Path, design_rows, growth, learner) -> None:
 
 
 # ------------------------------------------------------------------ breakdown
-def design_breakdown(c: int, reps: int) -> list[tuple[str, float]]:
-    """Median time of each stage of ``LMIDesigner.design`` on one instance (the stages are
-    run one after the other as the pipeline does; 'rest' = whole call minus the stages)."""
-    designer = efuzzy.make("designer", "fuzzy-lyapunov")
-    rb, x = henon_models(c, 5, 2021, "henon")[1]
-    rules = np.arange(c)
-    solver = designer._solver(None)
-    designer.design(rb, x, rules)
-    stages: dict[str, list[float]] = defaultdict(list)
+def design_stages(designer, solver, rb, x, rules, replay) -> dict[str, float]:
+    """One pass over the stages of ``LMIDesigner.design``, run one after the other as the
+    pipeline runs them; 'rest' is a whole ``design()`` call minus the stages."""
     clock = time.perf_counter
-    for _ in range(reps):
-        t0 = clock()
-        models = designer._models(rb, x, rules)
-        t1 = clock()
-        problem = designer.formulate(rb, x, rules)
-        t2 = clock()
-        native = solver._cache[(problem.structure, True)]
-        b = problem.g0 - problem.target * problem.structure.identity_svec
-        t3 = clock()
-        native.update(A=-problem.G_data, b=b)
-        t4 = clock()
-        native.solve()
-        t5 = clock()
-        sol = solver.solve(problem)
-        t6 = clock()
-        check(problem, sol.y)
-        t7 = clock()
-        _, claims, _ = designer._gains(problem, sol.y, models)
-        t8 = clock()
-        lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"])
-        spectral_radius(claims["G"])
-        t9 = clock()
+    t0 = clock()
+    models = designer._models(rb, x, rules)
+    t1 = clock()
+    problem = designer.formulate(rb, x, rules)
+    t2 = clock()
+    native = solver._cache[(problem.structure, True)]
+    b = problem.g0 - problem.target * problem.structure.identity_svec
+    t3 = clock()
+    native.update(A=-problem.G_data, b=b)
+    t4 = clock()
+    native.solve()
+    t5 = clock()
+    sol = solver.solve(problem)
+    t6 = clock()
+    check(problem, sol.y)
+    t7 = clock()
+    _, claims, _ = designer._gains(problem, sol.y, models)
+    t8 = clock()
+    lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"])
+    spectral_radius(claims["G"])
+    t9 = clock()
+    designer.design(rb, x, rules)
+    t10 = clock()
+    designer.design(rb, x, rules, replay)
+    t11 = clock()
+    parts = {
+        "validate rules, state, models; offsets": t1 - t0,
+        "build the LMI problem (template)": t2 - t1 - (t1 - t0),
+        "direct backend solve()": t6 - t5,
+        "certificate (eigenvalues of every block)": t7 - t6,
+        "gains K = Q X^-1": t8 - t7,
+        "gain check (decrease + spectral radius)": t9 - t8,
+    }
+    out = dict(parts)
+    out["rest of design() (Design, dicts)"] = (t10 - t9) - sum(parts.values())
+    out["whole design()"] = t10 - t9
+    out["of the solve: Clarabel data update"] = t4 - t3
+    out["of the solve: Clarabel iterations"] = t5 - t4
+    out["design() with the solve replayed (its Python alone)"] = t11 - t10
+    return out
+
+
+def design_breakdown(counts: tuple[int, ...], reps: int) -> dict[int, list[tuple[str, float]]]:
+    """Median time of each stage of one fuzzy-lyapunov design per rule count; the counts
+    alternate pass by pass so that load on the machine hits them alike."""
+    cases = {}
+    for c in counts:
+        designer = efuzzy.make("designer", "fuzzy-lyapunov")
+        rb, x = henon_models(c, 5, 2021, "henon")[1]
+        rules = np.arange(c)
+        solver = designer._solver(None)
         designer.design(rb, x, rules)
-        t10 = clock()
-        t_models, t_form, t_update, t_native = t1 - t0, t2 - t1, t4 - t3, t5 - t4
-        t_solve, t_cert, t_gains, t_check, t_all = t6 - t5, t7 - t6, t8 - t7, t9 - t8, t10 - t9
-        parts = {
-            "validate rules, state, models; offsets": t_models,
-            "build the LMI problem (template)": t_form - t_models,
-            "direct backend solve()": t_solve,
-            "certificate (eigenvalues of every block)": t_cert,
-            "gains K = Q X^-1": t_gains,
-            "gain check (decrease + spectral radius)": t_check,
-        }
-        rows = dict(parts)
-        rows["rest of design() (Design, dicts)"] = t_all - sum(parts.values())
-        rows["whole design()"] = t_all
-        rows["of the solve: Clarabel data update"] = t_update
-        rows["of the solve: Clarabel iterations"] = t_native
-        for k, v in rows.items():
-            stages[k].append(v)
-    replay = Replay(solver.solve(designer.formulate(rb, x, rules)))
+        replay = Replay(solver.solve(designer.formulate(rb, x, rules)))
+        cases[c] = (designer, solver, rb, x, rules, replay)
+    stages: dict[int, dict[str, list[float]]] = {c: defaultdict(list) for c in counts}
     for _ in range(reps):
-        stages["design() with the solve replayed (Python only, hot caches)"].append(
-            timed(lambda: designer.design(rb, x, rules, replay))[0])
-    return [(k, float(np.median(v))) for k, v in stages.items()]
+        for c in counts:
+            for k, v in design_stages(*cases[c]).items():
+                stages[c][k].append(v)
+    return {c: [(k, float(np.median(v))) for k, v in stages[c].items()] for c in counts}
 
 
 class Replay(Solver):
@@ -820,8 +828,8 @@ def loop_breakdown(reps: int) -> dict[str, dict[str, float]]:
 
 
 def run_breakdown(quick: bool) -> dict[str, Any]:
-    reps = 200 if quick else 1000
-    out = {"design": {c: design_breakdown(c, reps) for c in (1, 4)},
+    reps = 200 if quick else 2000
+    out = {"design": design_breakdown((1, 4), reps),
            "loop": loop_breakdown(2 if quick else 5)}
     t_sim = [timed(lambda: loop_run({}))[0] for _ in range(3)]
     out["simulate"] = float(np.median(t_sim))
