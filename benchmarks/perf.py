@@ -441,8 +441,9 @@ class _SolveClock:
 
 
 def run_levers(quick: bool, studies: tuple[str, ...] = ("table2", "robustness")) -> dict:
-    """Every lever variant on every run of ``studies`` (solver parameters apply where the
-    run uses ``clarabel-direct``)."""
+    """Every lever variant on every run of ``studies`` (a variant's parameters apply to the
+    runs whose designer or solver has them: ``reuse`` to LMI designers, the solver levers to
+    ``clarabel-direct``)."""
     root = Path(__file__).resolve().parent.parent
     runs = [r for s in studies for r in load_study(root / "studies" / f"{s}.toml").runs()]
     if quick:
@@ -457,7 +458,9 @@ def run_levers(quick: bool, studies: tuple[str, ...] = ("table2", "robustness"))
                 cfg["params"]["history"] = False
                 for group, params in mod.items():
                     plugin = cfg["plugins"].get(group)
-                    if plugin and (group != "solver" or plugin["name"] == "clarabel-direct"):
+                    if plugin is None:
+                        continue
+                    if set(params) <= set(efuzzy.get(group, plugin["name"])._param_names()):
                         plugin["params"].update(params)
                 metrics.append(run_experiment(cfg, run.seed))
             wall = time.perf_counter() - t0
