@@ -65,10 +65,10 @@ class ClarabelDirect(Solver):
         The same tolerances for feasibility problems (no objective: every LMI designer's).
         Any point that passes the certificate solves them, so driving the duality gap to
         ``tol`` buys nothing there. Default ``1e-6``: over all 254 runs of the five studies
-        in ``studies/`` it changed no settling time and no certified fraction and saved ~20 %
-        of the solver time on Table 2 (``1e-4`` saves ~30 % but changed one Lorenz run's
-        settling; ``docs/performance.md``). None: use ``tol``. Infeasibility tolerances stay
-        Clarabel's own.
+        in ``studies/`` it changed no settling time and no certified fraction and saved
+        15--20 % of the solver time on Table 2 (``1e-4`` saves 25--30 % but changed one
+        Lorenz run's settling; ``docs/performance.md``). None: use ``tol``. Infeasibility
+        tolerances stay Clarabel's own.
     persistent : bool
         Reuse one solver per problem structure and update its data (see the module doc).
     equilibrate : bool
