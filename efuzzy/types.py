@@ -103,8 +103,9 @@ class RuleBase:
         key = (xv.shape, xv.tobytes())
         memo = self._memo
         if memo is None or memo[0] != key:
-            z = (xv - self.offset) / self.scale
-            s, inside = granules.evaluate(z, self.lower, self.upper, self.rho)
+            s, inside = granules.evaluate(
+                self.granule_coordinates(xv), self.lower, self.upper, self.rho
+            )
             mu_r = granules.normalise(s, inside)[1]
             s.setflags(write=False)
             mu_r.setflags(write=False)
