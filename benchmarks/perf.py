@@ -235,8 +235,9 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
     rebuild = efuzzy.make("solver", "clarabel")
     dpp = efuzzy.make("solver", "clarabel", dpp=True)
     early = efuzzy.make("solver", "clarabel-direct", early_stop=1)
-    strict = efuzzy.make("solver", "clarabel-direct", feasibility_tol=None)
-    loose = efuzzy.make("solver", "clarabel-direct", feasibility_tol=1e-4)
+    full = efuzzy.make("solver", "clarabel-direct", early_stop="off")
+    strict = efuzzy.make("solver", "clarabel-direct", early_stop="off", feasibility_tol=None)
+    loose = efuzzy.make("solver", "clarabel-direct", early_stop="off", feasibility_tol=1e-4)
     rules = np.arange(c)
     problems = [designer.formulate(rb, x, rules) for rb, x in cases]
     fast = {1: 5, 2: 5, 4: 5, 8: 10}.get(c, 2) if dname == "fuzzy-lyapunov" else 2
@@ -250,12 +251,14 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
                            for rb, x in cases], slow),
         "cvxpy DPP": ([lambda rb=rb, x=x: designer.design(rb, x, rules, dpp)
                        for rb, x in cases], slow),
+        "early_stop='off' (full solve)": ([lambda rb=rb, x=x: designer.design(rb, x, rules, full)
+                                           for rb, x in cases], fast),
         "lever: early_stop=1": ([lambda rb=rb, x=x: designer.design(rb, x, rules, early)
                                  for rb, x in cases], fast),
-        "previous default (tol 1e-8)": ([lambda rb=rb, x=x: designer.design(rb, x, rules, strict)
-                                         for rb, x in cases], fast),
-        "lever: feasibility_tol=1e-4": ([lambda rb=rb, x=x: designer.design(rb, x, rules, loose)
-                                         for rb, x in cases], fast),
+        "first default (full solve, tol 1e-8)": (
+            [lambda rb=rb, x=x: designer.design(rb, x, rules, strict) for rb, x in cases], fast),
+        "full solve, feasibility_tol=1e-4": (
+            [lambda rb=rb, x=x: designer.design(rb, x, rules, loose) for rb, x in cases], fast),
     }
     if problems[0].structure.n_blocks > dpp_max_blocks:
         del methods["cvxpy DPP"]
@@ -333,12 +336,11 @@ LOOP_VARIANTS: dict[str, dict[str, Any]] = {
     "cvxpy rebuild (solver='clarabel')": {"solver": ("clarabel", {})},
     "cvxpy DPP (dpp=True)": {"solver": ("clarabel", {"dpp": True})},
     "naive cvxpy port": {"solver": ("naive", {})},
-    "previous default (tol 1e-8)": {"solver": ("clarabel-direct", {"feasibility_tol": None})},
-    "lever: feasibility_tol=1e-4": {"solver": ("clarabel-direct", {"feasibility_tol": 1e-4})},
+    "early_stop='off' (full solve)": {"solver": ("clarabel-direct", {"early_stop": "off"})},
+    "first default (full solve, tol 1e-8)": {
+        "solver": ("clarabel-direct", {"early_stop": "off", "feasibility_tol": None})},
     "lever: early_stop=1": {"solver": ("clarabel-direct", {"early_stop": 1})},
     "lever: reuse=True": {"designer": {"reuse": True}},
-    "levers: reuse + early_stop": {"designer": {"reuse": True},
-                                   "solver": ("clarabel-direct", {"early_stop": 1})},
     "open loop (learner only)": {"open": True},
 }
 
@@ -407,11 +409,14 @@ def loop_markdown(rows: list[dict[str, Any]]) -> str:
 # ------------------------------------------------------------------ levers
 LEVER_VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "default": {},
-    "previous default (feasibility_tol=None, tol 1e-8)": {"solver": {"feasibility_tol": None}},
-    "feasibility_tol=1e-4": {"solver": {"feasibility_tol": 1e-4}},
+    "early_stop='off' (full solve)": {"solver": {"early_stop": "off"}},
+    "first default (full solve, tol 1e-8)": {
+        "solver": {"early_stop": "off", "feasibility_tol": None}},
+    "full solve, feasibility_tol=1e-4": {"solver": {"early_stop": "off", "feasibility_tol": 1e-4}},
     "early_stop=1": {"solver": {"early_stop": 1}},
     "reuse=True": {"designer": {"reuse": True}},
-    "reuse=True + early_stop=1": {"designer": {"reuse": True}, "solver": {"early_stop": 1}},
+    "reuse=True + early_stop='off'": {"designer": {"reuse": True},
+                                      "solver": {"early_stop": "off"}},
 }
 
 

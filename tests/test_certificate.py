@@ -2,9 +2,11 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from efuzzy.lmi import LMIProblem, check
-from efuzzy.lmi.certificate import lyapunov_decrease, spectral_radius
+from efuzzy.lmi.certificate import closed_loop_check, lyapunov_decrease, spectral_radius
 
 
 def _scalar_problem(margin=1e-3):
@@ -46,3 +48,49 @@ def test_lyapunov_decrease_and_spectral_radius():
     assert dec[0] == pytest.approx((1 - 0.25) / 2)  # scaled by trace(P) = 2
     assert dec[1] < 0
     np.testing.assert_allclose(spectral_radius(G), [0.5, 1.1])
+
+
+def test_memoised_certificate_is_the_same_and_follows_the_point():
+    p = _scalar_problem()
+    a, b = check(p, np.array([3.0])), check(p, np.array([3.0]))
+    assert a is b
+    c = check(p, np.array([1.0005]))
+    assert not c.ok and check(p, np.array([3.0])).ok
+    with pytest.raises(ValueError):  # the data the memo relies on are read-only
+        p.G_data[0] = 1.0
+
+
+def _lyapunov_p(g):
+    """P solving G^T P G - P = -I (Schur G): a positive definite P with decrease."""
+    n = g.shape[0]
+    kron = np.eye(n * n) - np.kron(g.T, g.T)
+    return np.linalg.solve(kron, np.eye(n).ravel()).reshape(n, n)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.floats(0.05, 0.999999))
+def test_closed_loop_radius_bound_is_above_the_exact_radius(seed, n, target):
+    rng = np.random.default_rng(seed)
+    g = rng.standard_normal((3, n, n))
+    g *= target / spectral_radius(g)[:, None, None]
+    p = np.stack([_lyapunov_p(gi) for gi in g])
+    p = 0.5 * (p + np.swapaxes(p, -1, -2))
+    decrease, radius = closed_loop_check(g, p, p, 1e-10)
+    np.testing.assert_allclose(decrease, lyapunov_decrease(g, p, p), rtol=1e-9, atol=1e-15)
+    exact = spectral_radius(g).max()
+    assert exact <= radius * (1 + 1e-12) and radius < 1.0
+
+
+def test_closed_loop_check_falls_back_to_eigenvalues_when_nothing_is_proven():
+    # P negative definite: a "decrease" proves nothing (g = 2 is unstable)
+    g, p = np.array([[[2.0]]]), np.array([[[-1.0]]])
+    decrease, radius = closed_loop_check(g, p, p, 1e-10)
+    assert decrease[0] > 0 and radius == pytest.approx(2.0)
+    # P_now != P_next: no bound is claimed, the eigenvalues decide
+    g = np.array([[[0.5, 0.0], [0.0, 0.9]]])
+    decrease, radius = closed_loop_check(g, 2 * np.eye(2)[None], np.eye(2)[None], 1e-10)
+    assert radius == pytest.approx(0.9)
+    # a decrease too small to clear 1 - tol: the exact radius
+    g = np.array([[[1 - 1e-12]]])
+    decrease, radius = closed_loop_check(g, np.eye(1)[None], np.eye(1)[None], 1e-10)
+    assert radius == pytest.approx(1 - 1e-12, abs=1e-15)

@@ -17,6 +17,7 @@ import pytest
 
 from efuzzy import granules
 from efuzzy.designers.fuzzy_lyapunov import FuzzyLyapunov
+from efuzzy.errors import ValidationError
 from efuzzy.learners.ssfbem import SSFBeM
 from efuzzy.lmi.certificate import check
 from efuzzy.solvers.clarabel_direct import ClarabelDirect
@@ -26,7 +27,7 @@ from efuzzy.testing.checks_solver import (
     lambda_max_problem,
     lyapunov_problem,
 )
-from efuzzy.types import RuleBase
+from efuzzy.types import RuleBase, Status
 
 U0 = np.zeros(1)
 
@@ -163,7 +164,8 @@ def test_feasibility_tolerance_leaves_objective_problems_alone():
 
 
 def test_feasibility_tolerance_certifies_what_the_full_tolerance_certifies():
-    loose, strict = ClarabelDirect(), ClarabelDirect(feasibility_tol=None)
+    loose = ClarabelDirect(early_stop="off")
+    strict = ClarabelDirect(feasibility_tol=None, early_stop="off")
     outcomes = []
     for c in (1, 2, 4):
         for p in henon_design_problems(20, c):
@@ -176,28 +178,59 @@ def test_feasibility_tolerance_certifies_what_the_full_tolerance_certifies():
     assert any(a for a, _ in outcomes) and not all(a for a, _ in outcomes)
 
 
-def test_early_stop_returns_only_certified_points_or_the_full_solve():
-    early, full = ClarabelDirect(early_stop=1), ClarabelDirect()
+@pytest.mark.parametrize("early_stop", [1, "feasible"])
+def test_early_stop_returns_only_certified_points_or_the_full_solve(early_stop):
+    early, full = ClarabelDirect(early_stop=early_stop), ClarabelDirect(early_stop="off")
     stopped = 0
     for c in (1, 2, 4):
         for p in henon_design_problems(20, c):
             a, b = early.solve(p), full.solve(p)
             if "early stop" in a.message:
                 stopped += 1
-                assert a.iterations == 1 and check(p, a.y).ok
-            else:  # the early iterate did not certify: exactly the full solve
+                assert a.status is Status.OPTIMAL and check(p, a.y).ok
+                assert a.iterations < b.iterations
+                if early_stop == 1:
+                    assert a.iterations == 1
+            else:  # not stopped, or the stopped iterate did not certify: the full solve
                 assert a.status == b.status and a.iterations == b.iterations
                 assert (a.y is None and b.y is None) or np.array_equal(a.y, b.y)
     assert stopped > 0
 
 
+def test_feasible_early_stop_stops_exactly_the_problems_that_certify():
+    """``"feasible"`` fires on iterates heading for a solution, never on a problem on its
+    way to an infeasibility certificate (kappa/tau grows): those run to Clarabel's own end."""
+    early, full = ClarabelDirect(), ClarabelDirect(early_stop="off")
+    outcomes = []
+    for c in (1, 2, 4):
+        for p in henon_design_problems(20, c):
+            a, b = early.solve(p), full.solve(p)
+            ok_a = a.y is not None and check(p, a.y).ok
+            ok_b = b.y is not None and check(p, b.y).ok
+            outcomes.append((ok_a, ok_b))
+            if not ok_b:
+                assert "early stop" not in a.message and a.iterations == b.iterations
+    assert all(a == b for a, b in outcomes)
+    assert any(a for a, _ in outcomes) and not all(a for a, _ in outcomes)
+
+
+@pytest.mark.parametrize("early_stop", [1, "feasible"])
 @pytest.mark.parametrize("problem", [infeasible_problem, lyapunov_problem, lambda_max_problem])
-def test_early_stop_on_canonical_problems_matches_the_full_solve_in_outcome(problem):
+def test_early_stop_on_canonical_problems_matches_the_full_solve_in_outcome(problem, early_stop):
     p = problem()
-    a, b = ClarabelDirect(early_stop=1).solve(p), ClarabelDirect().solve(p)
+    a = ClarabelDirect(early_stop=early_stop).solve(p)
+    b = ClarabelDirect(early_stop="off").solve(p)
     assert (a.y is not None and check(p, a.y).ok) == (b.y is not None and check(p, b.y).ok)
     if p.objective is not None:  # objective problems are never stopped early
         assert np.array_equal(a.y, b.y)
+
+
+def test_early_stop_accepts_zero_for_off_and_rejects_unknown_modes():
+    assert ClarabelDirect(early_stop=0).early_stop == "off"
+    with pytest.raises(ValidationError, match="early_stop must be one of 'feasible', 'off'"):
+        ClarabelDirect(early_stop="always")
+    with pytest.raises(ValidationError, match="early_stop must be an integer in"):
+        ClarabelDirect(early_stop=-1)
 
 
 def test_early_stop_pickles_and_designs_certify():

@@ -37,7 +37,7 @@ def test_every_native_status_has_a_canonical_one():
 
 def test_iteration_cap_is_respected_and_reported_not_raised():
     p = lyapunov_problem()
-    sol = ClarabelDirect(max_iter=2).solve(p)
+    sol = ClarabelDirect(max_iter=2, early_stop="off").solve(p)
     assert sol.iterations <= 2 and sol.native_status == "MaxIterations"
     assert sol.status is Status.INACCURATE  # the certificate, not the status, decides
     sol = SCSCvxpy(max_iter=40).solve(unstabilisable_problem())

@@ -32,7 +32,7 @@ from .._validation import check_choice, check_range
 from ..designer import Designer
 from ..errors import ValidationError
 from ..lmi import LMIProblem, LMIStructure, TemplateProblem
-from ..lmi.certificate import Certificate, check, lyapunov_decrease, spectral_radius
+from ..lmi.certificate import Certificate, check, closed_loop_check
 from ..solver import Solver
 from ..types import Design, RuleBase, Solution, Status
 from ._models import AFFINE_MODES, LocalModels, local_models
@@ -242,8 +242,10 @@ class LMIDesigner(Designer):
         # every claim set contains each (A^i + B^i K^i, P^i, P^i) with P^i = (X^i)^-1 > 0
         # (X^i is a certified diagonal block), so a decrease on all claims also proves each
         # released local closed loop Schur
-        decrease = float(lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"]).min())
-        radius = float(spectral_radius(claims["G"]).max())
+        decreases, radius = closed_loop_check(
+            claims["G"], claims["P_now"], claims["P_next"], GAIN_CHECK_TOL
+        )
+        decrease = float(decreases.min())
         extras = {
             "claims": claims, "P": lyap, "y": sol.y, "lyapunov_margin": decrease,
             "zeta_linear": zeta_lin, "iterations": sol.iterations, "models": models,

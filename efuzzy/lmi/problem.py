@@ -264,8 +264,8 @@ class LMIProblem:
 
     def __post_init__(self) -> None:
         st = self.structure
-        g_data = np.asarray(self.G_data, dtype=float)
-        g0 = np.asarray(self.g0, dtype=float)
+        g_data = np.array(self.G_data, dtype=float)  # own read-only copies: the
+        g0 = np.array(self.g0, dtype=float)  # certificate memo relies on fixed data
         if g_data.shape != (st.nnz,):
             raise ValidationError(f"G_data must have length nnz = {st.nnz}, got {g_data.shape}")
         if g0.shape != (st.n_rows,):
@@ -285,6 +285,8 @@ class LMIProblem:
                 raise ValidationError(
                     f"objective must be a finite vector of length n_var = {st.n_var}"
                 )
+        g_data.setflags(write=False)
+        g0.setflags(write=False)
         object.__setattr__(self, "G_data", g_data)
         object.__setattr__(self, "g0", g0)
         object.__setattr__(self, "margin", margin)

@@ -17,19 +17,27 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
 
-from .._validation import check_int, check_range
+from .._validation import check_choice, check_int, check_range
 from ..lmi import LMIProblem, LMIStructure
 from ..lmi.certificate import check
 from ..solver import Solver
 from ..types import Solution, Status
 
-__all__ = ["ClarabelDirect", "CLARABEL_STATUS"]
+__all__ = ["ClarabelDirect", "CLARABEL_STATUS", "EARLY_STOPS"]
+
+EARLY_STOPS = ("feasible", "off")
+#: ``early_stop="feasible"`` stops at the first iterate with Clarabel's relative primal
+#: residual below this and ``kappa / tau`` below :data:`EARLY_KTRATIO`. Over 160 Henon design
+#: problems (c = 1, 2, 4, 8) these stopped every problem that certifies and no other, and
+#: the certificate rejected the stopped iterate in 2 of 118 (solved again in full).
+EARLY_RES_PRIMAL = 1e-3
+EARLY_KTRATIO = 1e-2
 
 #: Clarabel's native statuses -> canonical ones. Limits and stalls still return the last
 #: iterate as ``inaccurate``: the certificate, not the status, decides whether it is usable.
@@ -75,13 +83,18 @@ class ClarabelDirect(Solver):
         Clarabel's Ruiz equilibration; off keeps persistent solves history-independent.
     cache_size : int >= 1
         Number of problem structures with a persistent solver kept (LRU).
-    early_stop : int >= 0
-        Feasibility problems (no objective) only: stop the interior-point method after this
-        many iterations and return the iterate if it already passes the certificate
-        (:func:`efuzzy.lmi.certificate.check`); otherwise solve again to Clarabel's own
-        termination, exactly as with ``early_stop=0`` (off, the default). Safe because any
-        point that passes the certificate solves the LMI problem; see ``docs/performance.md``
-        for what it changes in the closed loop.
+    early_stop : {"feasible", "off"} or int >= 1
+        Feasibility problems (no objective: every LMI designer's) only. ``"feasible"`` (the
+        default): stop the interior-point method at the first iterate that is primal
+        feasible to :data:`EARLY_RES_PRIMAL` with a homogeneous-embedding ratio
+        ``kappa / tau`` below :data:`EARLY_KTRATIO` (a problem heading for an infeasibility
+        certificate has ``kappa / tau -> inf`` and is never stopped). An int ``k``: stop after
+        ``k`` iterations. Either way the iterate is returned only if it passes the
+        certificate (:func:`efuzzy.lmi.certificate.check`); otherwise the problem is solved
+        again to Clarabel's own termination, exactly as with ``"off"`` (``0`` is accepted
+        for ``"off"``). Safe because any point that passes the certificate solves the LMI
+        problem; the point is a less centred one than the full solve's, so gains differ
+        within the feasible set (``docs/performance.md`` measures what that changes).
     """
 
     capabilities: ClassVar[frozenset[str]] = frozenset({"sdp", "objective", "persistent"})
@@ -95,7 +108,7 @@ class ClarabelDirect(Solver):
         persistent: bool = True,
         equilibrate: bool = False,
         cache_size: int = 16,
-        early_stop: int = 0,
+        early_stop: str | int = "feasible",
     ) -> None:
         self.max_iter = check_int("max_iter", max_iter, 1)
         self.time_limit = check_range("time_limit", time_limit, 0.0, low_open=True)
@@ -106,7 +119,10 @@ class ClarabelDirect(Solver):
         self.persistent = bool(persistent)
         self.equilibrate = bool(equilibrate)
         self.cache_size = check_int("cache_size", cache_size, 1)
-        self.early_stop = check_int("early_stop", early_stop, 0)
+        if isinstance(early_stop, str):
+            self.early_stop: str | int = check_choice("early_stop", early_stop, EARLY_STOPS)
+        else:
+            self.early_stop = check_int("early_stop", early_stop, 0) or "off"
         self._cache: OrderedDict[tuple[LMIStructure, bool], Any] = OrderedDict()
 
     def __getstate__(self) -> dict[str, Any]:
@@ -170,21 +186,38 @@ class ClarabelDirect(Solver):
             solver.update(q=q, A=-problem.G_data, b=b)
         return solver
 
-    def _run(self, solver: Any, problem: LMIProblem) -> tuple[Any, bool]:
-        """Clarabel's solution, and whether it is an early-stopped iterate that certifies."""
-        early = self.early_stop if problem.objective is None else 0
-        if early:
-            solver.set_termination_callback(lambda info: info.iterations >= early)
+    def _stop_rule(self, problem: LMIProblem) -> Callable[[Any], bool] | None:
+        """Clarabel termination callback of ``early_stop`` for ``problem`` (None: none)."""
+        if problem.objective is not None or self.early_stop == "off":
+            return None
+        if self.early_stop == "feasible":
+            return lambda info: info.res_primal < EARLY_RES_PRIMAL and info.ktratio < EARLY_KTRATIO
+        budget = self.early_stop
+        return lambda info: info.iterations >= budget
+
+    @staticmethod
+    def _point(sol: Any, n_var: int) -> np.ndarray | None:
+        """Clarabel's ``x`` as a finite float vector of length ``n_var``, else None."""
+        y = np.array(sol.x, dtype=float)
+        return y if y.shape == (n_var,) and np.isfinite(y).all() else None
+
+    def _run(self, solver: Any, problem: LMIProblem) -> tuple[Any, np.ndarray | None, bool]:
+        """Clarabel's solution, its point, and whether it is an early-stopped iterate that
+        certifies."""
+        rule = self._stop_rule(problem)
+        if rule is not None:
+            solver.set_termination_callback(rule)
             try:
                 sol = solver.solve()
             finally:
                 solver.unset_termination_callback()
-            if str(sol.status) != "CallbackTerminated":  # finished within the budget
-                return sol, False
-            y = np.array(sol.x, dtype=float)
-            if y.shape == (problem.n_var,) and np.isfinite(y).all() and check(problem, y).ok:
-                return sol, True
-        return solver.solve(), False
+            y = self._point(sol, problem.n_var)
+            if str(sol.status) != "CallbackTerminated":  # finished before the rule fired
+                return sol, y, False
+            if y is not None and check(problem, y).ok:
+                return sol, y, True
+        sol = solver.solve()
+        return sol, self._point(sol, problem.n_var), False
 
     def solve(self, problem: LMIProblem) -> Solution:
         """Solve ``problem``; never raises for solver failures (``Status.ERROR``)."""
@@ -194,7 +227,7 @@ class ClarabelDirect(Solver):
         t0 = time.perf_counter()
         try:
             solver = self._backend(problem, q, b)
-            sol, stopped = self._run(solver, problem)
+            sol, y, stopped = self._run(solver, problem)
         except BaseException as exc:  # noqa: BLE001 - Rust panics derive from BaseException
             if isinstance(exc, (KeyboardInterrupt, SystemExit, GeneratorExit)):
                 raise
@@ -206,9 +239,10 @@ class ClarabelDirect(Solver):
         elapsed = time.perf_counter() - t0
         native = str(sol.status)
         status = Status.OPTIMAL if stopped else CLARABEL_STATUS.get(native, Status.ERROR)
-        y = np.array(sol.x, dtype=float) if status.has_solution else None
-        if y is not None and (y.shape != (st.n_var,) or not np.isfinite(y).all()):
-            status, y = Status.ERROR, None
+        if not status.has_solution:
+            y = None
+        elif y is None:  # a solution status without a finite point of the right length
+            status = Status.ERROR
         if stopped:
             message = f"early stop after {sol.iterations} iterations: the iterate certifies"
         elif status in (Status.OPTIMAL, Status.INFEASIBLE):
@@ -224,4 +258,5 @@ class ClarabelDirect(Solver):
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
         yield {}
         yield {"persistent": False, "equilibrate": True}
+        yield {"early_stop": "off"}
         yield {"early_stop": 1}
