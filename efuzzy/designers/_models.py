@@ -95,6 +95,8 @@ def _largest(arr: np.ndarray) -> float:
 
 def _check_models(idx: np.ndarray, **arrays: np.ndarray) -> None:
     """Refuse non-finite or badly scaled local models, naming the rules concerned."""
+    if _largest(np.concatenate([a.reshape(-1) for a in arrays.values()])) <= MAX_ENTRY:
+        return  # the common case in one pass; the loop below names the culprits
     for name, arr in arrays.items():
         if _largest(arr) <= MAX_ENTRY:  # False for NaN and inf as well
             continue
@@ -121,6 +123,8 @@ def _offsets(B: np.ndarray, a0: np.ndarray) -> np.ndarray:
         b = B[:, :, 0]
         bb = np.add.reduce(b * b, axis=1)
         ba = np.add.reduce(b * a0, axis=1)
+        if bb.all():
+            return (-ba / bb)[:, None]
         return (-np.divide(ba, bb, out=np.zeros(ba.shape), where=bb > 0))[:, None]
     return -np.einsum("cmn,cn->cm", np.linalg.pinv(B), a0)
 
