@@ -172,3 +172,16 @@ def test_used_solvers_pickle_without_their_caches_and_still_solve(name):
     assert len(clone._cache) == 0 and len(solver._cache) == 1
     again = clone.solve(p)
     assert again.status is first.status and check(p, again.y).ok
+
+
+def test_clarabel_options_reach_the_solver_and_bad_ones_are_named():
+    p = lyapunov_problem()
+    slow = ClarabelDirect(early_stop="off", options={"max_step_fraction": 0.5}).solve(p)
+    fast = ClarabelDirect(early_stop="off").solve(p)
+    assert check(p, slow.y).ok and slow.iterations > fast.iterations
+    with pytest.raises(ValidationError, match="did you mean 'iterative_refinement_enable'"):
+        ClarabelDirect(options={"iterative_refinment_enable": False})
+    with pytest.raises(ValidationError, match="may not set 'presolve_enable'"):
+        ClarabelDirect(options={"presolve_enable": True})
+    with pytest.raises(ValidationError, match="invalid value 'x' for 'max_step_fraction'"):
+        ClarabelDirect(options={"max_step_fraction": "x"})

@@ -15,15 +15,17 @@ one (measured), so a design never depends on which designs ran before it.
 
 from __future__ import annotations
 
+import difflib
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
 
 from .._validation import check_choice, check_int, check_range
+from ..errors import ValidationError
 from ..lmi import LMIProblem, LMIStructure
 from ..lmi.certificate import check
 from ..solver import Solver
@@ -38,6 +40,40 @@ EARLY_STOPS = ("feasible", "off")
 #: the certificate rejected the stopped iterate in 2 of 118 (solved again in full).
 EARLY_RES_PRIMAL = 1e-3
 EARLY_KTRATIO = 1e-2
+#: ``clarabel.DefaultSettings`` fields ``options`` may not set: the parameters' own, and the
+#: ones a persistent solver's data updates need off.
+OWNED_SETTINGS = frozenset({
+    "verbose", "max_iter", "time_limit", "tol_feas", "tol_gap_abs", "tol_gap_rel",
+    "equilibrate_enable", "presolve_enable", "chordal_decomposition_enable",
+    "input_sparse_dropzeros",
+})
+
+
+def _check_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``options`` as a dict of settable ``clarabel.DefaultSettings`` fields."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValidationError(f"options must be a mapping of Clarabel settings, got {options!r}")
+    import clarabel
+
+    known = {a for a in dir(clarabel.DefaultSettings()) if not a.startswith("_")} - {"default"}
+    out = dict(options)
+    for name, value in out.items():
+        if name in OWNED_SETTINGS:
+            raise ValidationError(
+                f"options may not set {name!r}: it is set through ClarabelDirect's own "
+                f"parameters or must stay as it is for data updates ({sorted(OWNED_SETTINGS)})"
+            )
+        if name not in known:
+            close = difflib.get_close_matches(str(name), sorted(known), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ValidationError(f"options: {name!r} is not a Clarabel setting{hint}")
+        try:
+            setattr(clarabel.DefaultSettings(), name, value)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValidationError(f"options: invalid value {value!r} for {name!r}: {exc}") from None
+    return out
 
 #: Clarabel's native statuses -> canonical ones. Limits and stalls still return the last
 #: iterate as ``inaccurate``: the certificate, not the status, decides whether it is usable.
@@ -95,6 +131,11 @@ class ClarabelDirect(Solver):
         for ``"off"``). Safe because any point that passes the certificate solves the LMI
         problem; the point is a less centred one than the full solve's, so gains differ
         within the feasible set (``docs/performance.md`` measures what that changes).
+    options : mapping or None
+        Further ``clarabel.DefaultSettings`` fields by name (e.g.
+        ``{"iterative_refinement_enable": False}``), applied last. The fields this backend
+        owns are refused: :data:`OWNED_SETTINGS` (set through the parameters above, or
+        required off for data updates).
     """
 
     capabilities: ClassVar[frozenset[str]] = frozenset({"sdp", "objective", "persistent"})
@@ -109,6 +150,7 @@ class ClarabelDirect(Solver):
         equilibrate: bool = False,
         cache_size: int = 16,
         early_stop: str | int = "feasible",
+        options: Mapping[str, Any] | None = None,
     ) -> None:
         self.max_iter = check_int("max_iter", max_iter, 1)
         self.time_limit = check_range("time_limit", time_limit, 0.0, low_open=True)
@@ -123,6 +165,7 @@ class ClarabelDirect(Solver):
             self.early_stop: str | int = check_choice("early_stop", early_stop, EARLY_STOPS)
         else:
             self.early_stop = check_int("early_stop", early_stop, 0) or "off"
+        self.options = _check_options(options)
         self._cache: OrderedDict[tuple[LMIStructure, bool], Any] = OrderedDict()
 
     def __getstate__(self) -> dict[str, Any]:
@@ -156,6 +199,8 @@ class ClarabelDirect(Solver):
         s.presolve_enable = False
         s.chordal_decomposition_enable = False
         s.input_sparse_dropzeros = False
+        for name, value in self.options.items():
+            setattr(s, name, value)
         return s
 
     def _setup(self, problem: LMIProblem, q: np.ndarray, b: np.ndarray):
@@ -260,3 +305,4 @@ class ClarabelDirect(Solver):
         yield {"persistent": False, "equilibrate": True}
         yield {"early_stop": "off"}
         yield {"early_stop": 1}
+        yield {"options": {"iterative_refinement_enable": False}}
