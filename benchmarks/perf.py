@@ -24,8 +24,9 @@ Sections:
     (``benchmarks/lmi_table.py``, family ``henon``).
 ``loop``
     The full 600-step Henon closed loop of Fig. 5 (rho = 0.2, zeta = 1.5, control on
-    500 <= k < 600) with each solver and lever; settling steps and certified fractions side
-    by side.
+    500 <= k < 600) with each solver and lever, and the same loop controlled on
+    100 <= k < 600 (500 designs) with the main baselines; settling steps and certified
+    fractions side by side.
 ``levers``
     Behaviour of the levers below the floor on every configuration of ``studies/table2.toml``
     and ``studies/robustness.toml``: settling steps and certified fractions against the
@@ -63,9 +64,10 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 import efuzzy
 from efuzzy.controller import PDCController
+from efuzzy.designers._lmi import GAIN_CHECK_TOL
 from efuzzy.designers._models import LocalModels
 from efuzzy.lmi import LMIProblem
-from efuzzy.lmi.certificate import check, lyapunov_decrease, spectral_radius
+from efuzzy.lmi.certificate import check, closed_loop_check
 from efuzzy.lmi.svec import triu_indices
 from efuzzy.loop import ClosedLoop
 from efuzzy.simulation import run_experiment
@@ -345,8 +347,17 @@ LOOP_VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-def loop_run(variant: dict[str, Any], rho: float = 0.2, zeta: float = 1.5):
-    """One full 600-step Henon closed loop (Table 2 / Fig. 5 configuration)."""
+#: Control windows of the loop section: Fig. 5's (the paper's protocol, 100 designs) and one
+#: controlled for most of the run (500 designs), where the design path dominates.
+LOOP_WINDOWS: dict[str, tuple[int, int]] = {"fig5": (500, 600), "long": (100, 600)}
+#: Variants run in the long window (each cvxpy-rebuild run there takes ~10 s).
+LONG_VARIANTS = ("default (clarabel-direct)", "cvxpy rebuild (solver='clarabel')",
+                 "naive cvxpy port", "early_stop='off' (full solve)", "open loop (learner only)")
+
+
+def loop_run(variant: dict[str, Any], control: tuple[int, int] = (500, 600), rho: float = 0.2,
+             zeta: float = 1.5):
+    """One full 600-step Henon closed loop (Table 2 / Fig. 5 configuration by default)."""
     learner = efuzzy.make("learner", "ss-fbem", rho=rho, rls_update="active")
     designer = solver = None
     if not variant.get("open"):
@@ -354,20 +365,29 @@ def loop_run(variant: dict[str, Any], rho: float = 0.2, zeta: float = 1.5):
                                **variant.get("designer", {}))
         name, params = variant.get("solver", ("clarabel-direct", {}))
         solver = NaivePort() if name == "naive" else efuzzy.make("solver", name, **params)
-    return efuzzy.simulate("henon", learner, designer, solver, steps=600, control=(500, 600),
+    return efuzzy.simulate("henon", learner, designer, solver, steps=600, control=control,
                            bands=BANDS)
 
 
-def run_loop(quick: bool) -> list[dict[str, Any]]:
-    reps = 2 if quick else 7
-    names = list(LOOP_VARIANTS)
+def run_loop(quick: bool) -> dict[str, list[dict[str, Any]]]:
+    """Both windows of :data:`LOOP_WINDOWS`: every variant in Fig. 5's, the
+    :data:`LONG_VARIANTS` in the long one."""
+    out = {}
+    for window, control in LOOP_WINDOWS.items():
+        names = list(LOOP_VARIANTS) if window == "fig5" else list(LONG_VARIANTS)
+        reps = (2 if quick else 7) if window == "fig5" else (1 if quick else 3)
+        out[window] = run_loop_window(names, control, reps)
+    return out
+
+
+def run_loop_window(names: list[str], control: tuple[int, int], reps: int) -> list[dict]:
     for name in names:  # warm-up (imports, registry, templates)
-        loop_run(LOOP_VARIANTS[name])
+        loop_run(LOOP_VARIANTS[name], control)
     walls: dict[str, list[float]] = defaultdict(list)
     results: dict[str, Any] = {}
     for i in range(reps):
         for name in names[i % len(names):] + names[: i % len(names)]:
-            t, res = timed(lambda n=name: loop_run(LOOP_VARIANTS[n]))
+            t, res = timed(lambda n=name: loop_run(LOOP_VARIANTS[n], control))
             walls[name].append(t)
             results[name] = res
     rebuild = median_p95(walls["cvxpy rebuild (solver='clarabel')"])[0]
@@ -386,24 +406,28 @@ def run_loop(quick: bool) -> list[dict[str, Any]]:
                 "yes" if same(m["settling_steps"], base["settling_steps"])
                 and same(m["certified_fraction"], base["certified_fraction"]) else "no"),
         })
-        log(f"loop {name}: {ms(med)} ms")
+        log(f"loop {control} {name}: {ms(med)} ms")
     return rows
 
 
-def loop_markdown(rows: list[dict[str, Any]]) -> str:
-    body = [
-        [r["variant"], ms(r["median"]), ms(r["p95"]), r["runs"], f"{r['vs_rebuild']:.1f}x",
-         ms(r["solve"]), r["designs"], r["settling"],
-         "" if r["certified"] is None or r["certified"] != r["certified"] else
-         f"{r['certified']:.2f}",
-         "" if r["energy"] is None or r["energy"] != r["energy"] else f"{r['energy']:.4f}",
-         r["same"]]
-        for r in rows
-    ]
-    return table(
-        ["variant", "median ms", "p95 ms", "runs", "faster than cvxpy rebuild",
-         "solver ms (one run)", "designs", "settling", "certified", "energy",
-         "same settling & certified as rebuild"], body)
+def loop_markdown(res: dict[str, list[dict[str, Any]]]) -> str:
+    text = []
+    for window, rows in res.items():
+        k_on, k_off = LOOP_WINDOWS[window]
+        body = [
+            [r["variant"], ms(r["median"]), ms(r["p95"]), r["runs"], f"{r['vs_rebuild']:.1f}x",
+             ms(r["solve"]), r["designs"], r["settling"],
+             "" if r["certified"] is None or r["certified"] != r["certified"] else
+             f"{r['certified']:.2f}",
+             "" if r["energy"] is None or r["energy"] != r["energy"] else f"{r['energy']:.4f}",
+             r["same"]]
+            for r in rows
+        ]
+        text.append(f"Control on {k_on} <= k < {k_off}:\n\n" + table(
+            ["variant", "median ms", "p95 ms", "runs", "faster than cvxpy rebuild",
+             "solver ms (one run)", "designs", "settling", "certified", "energy",
+             "same settling & certified as rebuild"], body))
+    return "\n".join(text)
 
 
 # ------------------------------------------------------------------ levers
@@ -721,19 +745,24 @@ def design_stages(designer, solver, rb, x, rules, replay) -> dict[str, float]:
     t2 = clock()
     native = solver._cache[(problem.structure, True)]
     b = problem.g0 - problem.target * problem.structure.identity_svec
+    rule = solver._stop_rule(problem)
     t3 = clock()
     native.update(A=-problem.G_data, b=b)
     t4 = clock()
+    if rule is not None:
+        native.set_termination_callback(rule)
     native.solve()
     t5 = clock()
+    native.unset_termination_callback()
     sol = solver.solve(problem)
     t6 = clock()
-    check(problem, sol.y)
+    fresh = designer.formulate(rb, x, rules)  # the certificate is memoised per problem
+    t6b = clock()
+    check(fresh, sol.y)
     t7 = clock()
     _, claims, _ = designer._gains(problem, sol.y, models)
     t8 = clock()
-    lyapunov_decrease(claims["G"], claims["P_now"], claims["P_next"])
-    spectral_radius(claims["G"])
+    closed_loop_check(claims["G"], claims["P_now"], claims["P_next"], GAIN_CHECK_TOL)
     t9 = clock()
     designer.design(rb, x, rules)
     t10 = clock()
@@ -743,15 +772,19 @@ def design_stages(designer, solver, rb, x, rules, replay) -> dict[str, float]:
         "validate rules, state, models; offsets": t1 - t0,
         "build the LMI problem (template)": t2 - t1 - (t1 - t0),
         "direct backend solve()": t6 - t5,
-        "certificate (eigenvalues of every block)": t7 - t6,
+        "certificate (eigenvalues of every block; inside solve() when it stops early)":
+            t7 - t6b,
         "gains K = Q X^-1": t8 - t7,
-        "gain check (decrease + spectral radius)": t9 - t8,
+        "gain check (decreases, radius bound)": t9 - t8,
     }
     out = dict(parts)
-    out["rest of design() (Design, dicts)"] = (t10 - t9) - sum(parts.values())
+    inside = parts["certificate (eigenvalues of every block; inside solve() when it stops early)"]
+    out["rest of design() (Design, dicts)"] = (
+        (t10 - t9) - sum(parts.values()) + (inside if sol.message.startswith("early stop") else 0.0)
+    )
     out["whole design()"] = t10 - t9
     out["of the solve: Clarabel data update"] = t4 - t3
-    out["of the solve: Clarabel iterations"] = t5 - t4
+    out["of the solve: Clarabel iterations (early stop as the default)"] = t5 - t4
     out["design() with the solve replayed (its Python alone)"] = t11 - t10
     return out
 
