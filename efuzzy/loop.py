@@ -4,13 +4,17 @@ One step ``k`` of :class:`ClosedLoop`::
 
     y(k)  = plant.measure(k, x(k)) + v(k)      measurement (noise optional)
     learner.learn_one(e(k-1), u(k-1), e(k))    e = y - x*: learner coordinates (setpoint x*)
-    rb    = learner.rule_base()                the only thing the designer sees
     in the control window [k_on, k_off):
+        rb = learner.rule_base()               the only thing the designer sees
         controller.update(rb, e(k))            redesign active rules whose models changed
         u(k) = controller.control(rb, e(k))    PDC, eq. (controlest)
     otherwise u(k) = 0
     x~(k+1) = learner.predict_one(e(k), u(k))  a-priori estimate, for eq. (rmsee)
     x(k+1) = plant.step(k, x(k), u(k)) + w(k)  the real plant (eq. hen2), process noise optional
+
+The step's record counts the rules (``learner.n_rules``) and the rules active at ``e(k)``
+(the learner's ``n_active(e)`` if it has one, else ``rule_base().active(e).size``), so outside
+the window no snapshot is taken.
 
 With a reference ``r(k)`` (:mod:`efuzzy.reference`) the loop follows it instead of a fixed
 ``x*``: ``tracking="shift"`` puts the origin of the learner's coordinates at ``r(k)``
@@ -23,6 +27,7 @@ The designer never receives the plant; the learner never receives the designer.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -140,38 +145,36 @@ class ClosedLoop:
 
     def step(self) -> dict[str, Any]:
         """Advance one step; return the step's record (state, input, design, estimate)."""
-        k, x = self.k, self.x
+        k, x, learner, controller = self.k, self.x, self.learner, self.controller
         e = self._measure()
-        valid = bool(np.isfinite(e).all())
-        if not valid and self.on_invalid == "raise":
-            raise ValidationError(
-                f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
-                "on_invalid='skip' to skip missing samples"
-            )
-        if valid and self._prev is not None:
-            self.learner.learn_one(self._prev[0], self._prev[1], e)
-        rb = self.learner.rule_base()
-        record: dict[str, Any] = {"k": k, "x": x, "e": e, "rules": rb.n_rules}
-        if self.reference is not None:
-            record["r"] = self.reference(k)
+        valid = _finite(e)
+        if not valid:
+            if self.on_invalid == "raise":
+                raise ValidationError(
+                    f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
+                    "on_invalid='skip' to skip missing samples"
+                )
+            self.skipped += 1
+        elif self._prev is not None:
+            learner.learn_one(self._prev[0], self._prev[1], e)
         u = u_lin = self._zero_u
         design = None
-        if self.controller is not None and self.in_window(k):
-            if valid:
+        if controller is not None and self.in_window(k):
+            if valid:  # the snapshot only where the controller acts: outside, it is unused
+                rb = learner.rule_base()
                 target = self._target(k)
-                design = self.controller.update(rb, e, target)
-                u, u_lin = self.controller.control(rb, e, target)
+                design = controller.update(rb, e, target)
+                u, u_lin = controller.control(rb, e, target)
             else:
                 u, u_lin = self._last
-        if not valid:
-            self.skipped += 1
-        record.update(
-            u=u, u_linear=u_lin, active=int(rb.active(e).size) if valid and rb.n_rules else 0,
-            design=design, estimate=self.learner.predict_one(e, u) if valid else None,
-            skipped=not valid,
-        )
+        record: dict[str, Any] = {"k": k, "x": x, "e": e, "rules": learner.n_rules}
+        if self.reference is not None:
+            record["r"] = self.reference(k)
+        estimate = learner.predict_one(e, u) if valid else None
+        record.update(u=u, u_linear=u_lin, active=self._active(e) if valid else 0,
+                      design=design, estimate=estimate, skipped=not valid)
         x_next = self.plant.step(k, x, u)
-        if not (np.abs(x_next) < DIVERGENCE_BOUND).all():  # also False for NaN
+        if not _bounded(x_next):
             raise DivergenceError(
                 f"the plant state x(k={k + 1}) = {x_next} is not finite or beyond "
                 f"{DIVERGENCE_BOUND:g}: the plant diverged")
@@ -183,3 +186,22 @@ class ClosedLoop:
         self.k = k + 1
         return record
 
+    def _active(self, e: np.ndarray) -> int:
+        """Number of rules active at ``e``: the learner's ``n_active`` if it has one (SS-FBeM
+        reuses the evaluation of ``predict_one``), else its snapshot's."""
+        n_active = getattr(self.learner, "n_active", None)
+        if n_active is not None:
+            return n_active(e)
+        return int(self.learner.rule_base().active(e).size)
+
+
+def _finite(e: np.ndarray) -> bool:
+    """Whether every entry of the vector ``e`` is finite (a finite ``e.e`` implies it; one that
+    overflows takes the full test, the learner's own check of ``e`` warns of it anyway)."""
+    return (e.ndim == 1 and math.isfinite(e.dot(e))) or bool(np.isfinite(e).all())
+
+
+def _bounded(x: Any) -> bool:
+    """Whether every entry of ``x`` is finite and below :data:`DIVERGENCE_BOUND` in magnitude
+    (the largest magnitude is NaN if any entry is)."""
+    return bool(np.maximum.reduce(np.abs(x), axis=None, initial=0.0) < DIVERGENCE_BOUND)

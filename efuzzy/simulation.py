@@ -53,23 +53,28 @@ def _trajectory(
     U = np.array([r["u"] for r in records]).reshape(steps, m)
     UL = np.array([r["u_linear"] for r in records]).reshape(steps, m)
     est = np.full((steps, n), np.nan)
-    for i, r in enumerate(records):
-        if r["estimate"] is not None:
-            est[i] = r["estimate"] + origin(r["k"] + 1)
-    cols: dict[str, Any] = {"k": [r["k"] for r in records]}
+    rows = [i for i, r in enumerate(records) if r["estimate"] is not None]
+    if rows:  # one vectorised addition, element for element the same as row by row
+        est[rows] = (
+            np.array([records[i]["estimate"] for i in rows]).reshape(len(rows), n)
+            + np.array([origin(records[i]["k"] + 1) for i in rows]).reshape(len(rows), n))
+    # typed arrays rather than lists: the frame is the same, built without inferring types
+    cols: dict[str, Any] = {"k": np.array([r["k"] for r in records], dtype=np.int64)}
     cols.update({f"x{j + 1}": X[:, j] for j in range(n)})
     cols.update({f"u{j + 1}": U[:, j] for j in range(m)})
     cols.update({f"u_lin{j + 1}": UL[:, j] for j in range(m)})
-    cols["rules"] = [r["rules"] for r in records]
-    cols["active"] = [r["active"] for r in records]
+    cols["rules"] = np.array([r["rules"] for r in records], dtype=np.int64)
+    cols["active"] = np.array([r["active"] for r in records], dtype=np.int64)
     designs = [r["design"] for r in records]
     cols["design"] = [d.status if d is not None else "skipped" if r["skipped"] else "off"
                       for d, r in zip(designs, records, strict=True)]
     cols["design_message"] = [d.message if d is not None else "" for d in designs]
-    cols["margin"] = [d.margin if d is not None else np.nan for d in designs]
-    cols["solve_time"] = [d.solve_time if d is not None else 0.0 for d in designs]
-    cols["input_bound"] = [bool(d.input_bound) if d is not None else False for d in designs]
-    cols["skipped"] = [r["skipped"] for r in records]
+    cols["margin"] = np.array([d.margin if d is not None else np.nan for d in designs], float)
+    cols["solve_time"] = np.array([d.solve_time if d is not None else 0.0 for d in designs],
+                                  float)
+    cols["input_bound"] = np.array([d is not None and bool(d.input_bound) for d in designs],
+                                   bool)
+    cols["skipped"] = np.array([r["skipped"] for r in records], bool)
     cols.update({f"xhat{j + 1}": est[:, j] for j in range(n)})
     if steps and "r" in records[0]:
         R = np.array([r["r"] for r in records]).reshape(steps, n)
@@ -77,12 +82,19 @@ def _trajectory(
     return pd.DataFrame(cols)
 
 
+def _columns(traj: pd.DataFrame, prefix: str, count: int) -> np.ndarray:
+    """(steps, count) array of the columns ``prefix1..``, column-major like
+    ``DataFrame.to_numpy()`` of a float block (so sums over it add in the same order), without
+    the cost of selecting a sub-frame."""
+    return np.array([traj[f"{prefix}{j + 1}"].to_numpy() for j in range(count)]).T
+
+
 def _metrics(
     traj: pd.DataFrame, n: int, m: int, k_on: int, k_off: int, target: np.ndarray,
     bands: Any,
 ) -> dict[str, Any]:
-    X = traj[[f"x{j + 1}" for j in range(n)]].to_numpy() - target
-    xhat = traj[[f"xhat{j + 1}" for j in range(n)]].to_numpy()[:-1] - target[1:]
+    X = _columns(traj, "x", n) - target
+    xhat = _columns(traj, "xhat", n)[:-1] - target[1:]
     ok = np.all(np.isfinite(xhat), axis=1)
     out: dict[str, Any] = {
         "rules": int(traj["rules"].iloc[-1]),
@@ -102,8 +114,8 @@ def _metrics(
             reach = np.max(np.abs(X[:k_on]), axis=0) if k_on > 0 else np.ones(n)
             bands = 0.02 * reach
         Xw = X[window]
-        U = traj[[f"u{j + 1}" for j in range(m)]].to_numpy()[window]
-        UL = traj[[f"u_lin{j + 1}" for j in range(m)]].to_numpy()[window]
+        U = _columns(traj, "u", m)[window]
+        UL = _columns(traj, "u_lin", m)[window]
         peak, peak_lin = M.input_peaks(U, UL)
         out.update(
             settling_steps=M.settling_steps(Xw, bands),

@@ -90,9 +90,9 @@ def test_the_learner_memo_follows_the_granules():
     learner.predict_one(point, U0)  # memoised on the current granules
     learner.learn_one(point, U0, x[50] + 0.1)  # stretches (or creates) a granule at it
     c = learner.n_rules
-    s, inside = learner._evaluate(point)
+    s, idx, *_ = learner._evaluate(point)
     s0, inside0 = literal_evaluate(point, learner._lower[:c], learner._upper[:c], 0.3)
-    assert s.shape == (c,) and np.array_equal(s, s0) and np.array_equal(inside, inside0)
+    assert s.shape == (c,) and np.array_equal(s, s0) and np.array_equal(idx, inside0.nonzero()[0])
     with pytest.raises(ValueError):  # the memoised arrays cannot be changed by a caller
         s[0] = 2.0
 

@@ -38,6 +38,9 @@ RLS_PRIORS = ("local", "isotropic")
 INPUT_MODELS = ("known", "learned")
 _ONE = np.ones(1)
 _ONE.setflags(write=False)
+#: What :meth:`SSFBeM._evaluate` returns: similarities, active rules, their raw and normalised
+#: activations, the winner (-1 if none).
+_Evaluation = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, int]
 
 
 class SSFBeM(Learner):
@@ -156,7 +159,7 @@ class SSFBeM(Learner):
         self._c = 0
         self.n_created = 0
         self.n_samples = 0
-        self._memo: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        self._memo: tuple[bytes, _Evaluation] | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle without the evaluation memo of :meth:`_evaluate` (derived data)."""
@@ -244,8 +247,13 @@ class SSFBeM(Learner):
     def _granulate(self, x: np.ndarray) -> np.ndarray:
         return x if self.coordinates == "raw" else (x - self._offset) / self._scale
 
-    def _evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Similarities and expansion-region memberships of ``z``, eqs. (sss), (exp).
+    def _evaluate(self, z: np.ndarray) -> _Evaluation:
+        """Evaluation of ``z`` on the granules: ``(s, idx, mu, w, winner)``.
+
+        ``s`` (c,) similarities, eq. (sss); ``idx`` the rules whose expansion region holds
+        ``z``, eq. (exp), in increasing order; ``mu = s[idx]`` and ``w`` their normalised
+        activations, eq. (boundc); ``winner`` the most similar of them (``i*``, the first on a
+        tie), or -1 when no rule is active (then ``mu`` and ``w`` are None).
 
         Memoised for the last point until the granules change: in a stream (and in the
         closed loop) ``predict_one(x(k))`` and the next ``learn_one(x(k), ...)`` evaluate the
@@ -254,19 +262,22 @@ class SSFBeM(Learner):
         key = z.tobytes()
         memo = self._memo
         if memo is not None and memo[0] == key:
-            return memo[1], memo[2]
+            return memo[1]
         c = self._c
         s, inside = granules.evaluate(z, self._lower[:c], self._upper[:c], self.rho)
         s.setflags(write=False)
-        inside.setflags(write=False)
-        self._memo = (key, s, inside)
-        return s, inside
-
-    @staticmethod
-    def _normalised(s: np.ndarray, inside: np.ndarray) -> np.ndarray:
-        """Normalised activations of the active rules, eq. (boundc)."""
-        mu = s[inside]
-        return mu / mu.sum()
+        idx = inside.nonzero()[0]
+        idx.setflags(write=False)
+        if idx.size:
+            mu = s.take(idx)
+            mu.setflags(write=False)
+            w = mu / np.add.reduce(mu)
+            w.setflags(write=False)
+            evaluation = (s, idx, mu, w, int(idx[mu.argmax()]))
+        else:
+            evaluation = (s, idx, None, None, -1)
+        self._memo = (key, evaluation)
+        return evaluation
 
     # ------------------------------------------------------------------- API
     @property
@@ -283,17 +294,27 @@ class SSFBeM(Learner):
         x, u = self._check(x, u)
         if self._c == 0:
             return None
-        s, inside = self._evaluate(self._granulate(x))
+        s, idx, _, w, winner = self._evaluate(self._granulate(x))
         phi = self._regressor(x, u)
-        theta = self._theta[: self._c]
-        i = int(np.where(inside, s, -np.inf).argmax())  # inside whenever any rule is
-        if not inside[i]:
-            y = phi @ theta[int(s.argmax())]
+        if winner < 0:
+            y = phi @ self._theta[int(s.argmax())]
         elif self.estimate == "blend":
-            y = self._normalised(s, inside) @ (phi @ theta[inside])
+            y = w @ (phi @ self._theta.take(idx, 0))
         else:
-            y = phi @ theta[i]
+            y = phi @ self._theta[winner]
         return y if self.input_model == "learned" else y + self._B @ u
+
+    def n_active(self, x: Any) -> int:
+        """Number of rules active at ``x`` (``mu^ir > 0``), ``rule_base().active(x).size``.
+
+        Without a snapshot and, right after :meth:`predict_one` at the same ``x``, without a
+        second evaluation of the granules (the closed loop records it at every step).
+        """
+        x = self._vector("x", x, self._n)
+        if self._c == 0:
+            return 0
+        mu = self._evaluate(self._granulate(x))[2]
+        return 0 if mu is None else int(np.count_nonzero(mu > 0.0))
 
     def learn_one(self, x: Any, u: Any, x_next: Any) -> None:
         """Structural and parametric update from the transition ``(x(k), u(k), x(k+1))``.
@@ -318,22 +339,19 @@ class SSFBeM(Learner):
         z = self._granulate(x)
         phi = self._regressor(x, u)
         target = self._target(u, x_next)
-        if self._c:
-            s, inside = self._evaluate(z)
-            winner = int(np.where(inside, s, -np.inf).argmax())
-            active = bool(inside[winner])  # the argmax is inside whenever any rule is
-        else:
-            s, inside, active = None, None, False
+        s, idx, _, w, winner = self._evaluate(z) if self._c else (None, None, None, None, -1)
+        active = winner >= 0
         if not active:
             theta, P = self._initial(x, u, target, s)
-            idx, w, shared, trace0 = None, _ONE, False, np.trace(P, axis1=1, axis2=2)
+            w, shared, trace0 = _ONE, False, np.trace(P, axis1=1, axis2=2)
         else:
+            shared = self.rls_update == "global"
             if self.rls_update == "winner":
-                idx, w, shared = slice(winner, winner + 1), _ONE, False
-            else:
-                idx = np.flatnonzero(inside)
-                w, shared = self._normalised(s, inside), self.rls_update == "global"
-            theta, P, trace0 = self._theta[idx], self._P[idx], self._trace0[idx]
+                idx, w = slice(winner, winner + 1), _ONE
+                theta, P, trace0 = self._theta[idx], self._P[idx], self._trace0[idx]
+            else:  # take: the same rows as fancy indexing, at a third of its cost
+                theta, P = self._theta.take(idx, 0), self._P.take(idx, 0)
+                trace0 = self._trace0.take(idx)
         theta, P = self._rls(theta, P, trace0, phi, target, w, shared)
         if not math.isfinite(np.add.reduce(theta, None) + np.add.reduce(P, None)):
             if before is not None:
@@ -344,8 +362,9 @@ class SSFBeM(Learner):
                 "large for a finite RLS update; scale the data or the prior (rls_covariance)"
             )
         if active:
-            np.minimum(self._lower[winner], z, out=self._lower[winner])
-            np.maximum(self._upper[winner], z, out=self._upper[winner])
+            lower, upper = self._lower[winner], self._upper[winner]
+            np.minimum(lower, z, out=lower)
+            np.maximum(upper, z, out=upper)
             self._theta[idx], self._P[idx] = theta, P
             self._rev[idx] += 1
         else:
