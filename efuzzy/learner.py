@@ -3,7 +3,9 @@
 River's per-sample style: :meth:`Learner.learn_one` consumes one transition
 ``(x(k), u(k), x(k+1))``; :meth:`Learner.predict_one` gives the one-step estimate
 ``x~(k+1)``; :meth:`Learner.rule_base` returns the read-only snapshot that is all a designer
-ever sees.
+ever sees. :meth:`Learner.n_active` counts the rules active at a state; its default asks the
+snapshot, and a learner that can answer without one overrides it (the closed loop records the
+count at every step).
 """
 
 from __future__ import annotations
@@ -37,3 +39,12 @@ class Learner(Component, ABC):
     @abstractmethod
     def n_rules(self) -> int:
         """Current number of rules ``c``."""
+
+    def n_active(self, x: np.ndarray) -> int:
+        """Number of rules active at ``x`` (``mu^ir > 0``): ``rule_base().active(x).size``.
+
+        Override where a cheaper answer exists (SS-FBeM reuses the evaluation of its last
+        :meth:`predict_one`).
+        """
+        rb = self.rule_base()
+        return int(rb.active(x).size) if rb.n_rules else 0

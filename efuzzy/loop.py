@@ -13,7 +13,7 @@ One step ``k`` of :class:`ClosedLoop`::
     x(k+1) = plant.step(k, x(k), u(k)) + w(k)  the real plant (eq. hen2), process noise optional
 
 The step's record counts the rules (``learner.n_rules``) and the rules active at ``e(k)``
-(the learner's ``n_active(e)`` if it has one, else ``rule_base().active(e).size``), so outside
+(``learner.n_active(e)``: SS-FBeM answers it from its last evaluation), so outside
 the window no snapshot is taken.
 
 With a reference ``r(k)`` (:mod:`efuzzy.reference`) the loop follows it instead of a fixed
@@ -171,7 +171,7 @@ class ClosedLoop:
         if self.reference is not None:
             record["r"] = self.reference(k)
         estimate = learner.predict_one(e, u) if valid else None
-        record.update(u=u, u_linear=u_lin, active=self._active(e) if valid else 0,
+        record.update(u=u, u_linear=u_lin, active=self.learner.n_active(e) if valid else 0,
                       design=design, estimate=estimate, skipped=not valid)
         x_next = self.plant.step(k, x, u)
         if not _bounded(x_next):
@@ -185,14 +185,6 @@ class ClosedLoop:
         self.x = np.asarray(x_next, dtype=float)
         self.k = k + 1
         return record
-
-    def _active(self, e: np.ndarray) -> int:
-        """Number of rules active at ``e``: the learner's ``n_active`` if it has one (SS-FBeM
-        reuses the evaluation of ``predict_one``), else its snapshot's."""
-        n_active = getattr(self.learner, "n_active", None)
-        if n_active is not None:
-            return n_active(e)
-        return int(self.learner.rule_base().active(e).size)
 
 
 def _finite(e: np.ndarray) -> bool:

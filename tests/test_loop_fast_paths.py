@@ -74,7 +74,8 @@ def test_the_loop_takes_a_snapshot_only_where_the_controller_acts():
 
 
 class Delegate(Learner):
-    """An SS-FBeM seen only through the Learner interface (no ``n_active``)."""
+    """An SS-FBeM seen only through the abstract Learner interface (``n_active`` is the
+    interface's default, from the snapshot)."""
 
     def __init__(self, rho=0.3):
         self.rho = rho
@@ -94,9 +95,9 @@ class Delegate(Learner):
         return self._inner.n_rules
 
 
-def test_a_learner_without_n_active_gives_the_same_records():
+def test_a_learner_with_the_default_n_active_gives_the_same_records():
     ours, theirs = closed_loop(), closed_loop(Delegate())
-    assert not hasattr(theirs.learner, "n_active")
+    assert type(theirs.learner).n_active is Learner.n_active
     for _ in range(560):
         a, b = ours.step(), theirs.step()
         assert (a["rules"], a["active"]) == (b["rules"], b["active"])

@@ -274,7 +274,8 @@ def check_snapshot_consistent(learner: Learner, stream: Stream) -> None:
     normalised activations are non-negative and sum to 1 when a rule is active; where a rule
     is active ``predict_one`` equals the snapshot's estimate (eq. (outest), or the most
     activated rule's local model for a learner with ``estimate="winner"``); revisions never
-    decrease and a rule whose revision did not change kept its local model.
+    decrease and a rule whose revision did not change kept its local model;
+    ``n_active`` counts the rules the snapshot finds active, before and after a prediction.
     """
     x, u = stream
     n, m = x.shape[1], u.shape[1]
@@ -307,6 +308,10 @@ def check_snapshot_consistent(learner: Learner, stream: Stream) -> None:
         mode = _estimate_mode(fitted, rb)
         xq, uq = x[k + 1], u[min(k + 1, u.shape[0] - 1)]
         mu = rb.activations(xq)
+        active = int(np.count_nonzero(mu > 0.0))
+        assert fitted.n_active(xq) == active, (
+            f"n_active = {fitted.n_active(xq)} but the snapshot has {active} active rules (k={k})"
+        )
         assert np.all(mu >= 0.0), f"negative normalised activation (k={k})"
         if mu.any():
             assert abs(mu.sum() - 1.0) <= 1e-12, (
@@ -314,6 +319,9 @@ def check_snapshot_consistent(learner: Learner, stream: Stream) -> None:
             )
             expected = _snapshot_estimate(rb, xq, uq, mode)
             got = fitted.predict_one(xq, uq)
+            assert fitted.n_active(xq) == active, (
+                f"n_active after predict_one = {fitted.n_active(xq)}, snapshot {active} (k={k})"
+            )
             assert got is not None and np.allclose(got, expected, rtol=1e-9, atol=1e-12), (
                 f"predict_one = {got} but the snapshot ({mode}) gives {expected} (k={k})"
             )
