@@ -247,7 +247,7 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
     methods: dict[str, Any] = {
         "default design()": ([lambda rb=rb, x=x: designer.design(rb, x, rules) for rb, x in cases],
                              fast),
-        "direct backend alone": ([lambda p=p: default.solve(p) for p in problems], fast),
+        "direct backend alone": ([lambda p=p: default.solve(forget(p)) for p in problems], fast),
         "raw clarabel setup+solve": ([clarabel_floor(p, default) for p in problems], fast),
         "cvxpy rebuild": ([lambda rb=rb, x=x: designer.design(rb, x, rules, rebuild)
                            for rb, x in cases], slow),
@@ -269,6 +269,12 @@ def design_methods(dname: str, c: int, designer, cases, dpp_max_blocks: int) -> 
         methods["naive cvxpy port"] = ([lambda rb=rb, x=x: designer.design(rb, x, rules, naive)
                                         for rb, x in cases], slow)
     return methods
+
+
+def forget(problem: LMIProblem) -> LMIProblem:
+    """``problem`` without its memoised certificate, so a repeated solve pays for it."""
+    problem.__dict__.pop("_certificate", None)
+    return problem
 
 
 def certified(out: Any) -> bool | None:
