@@ -16,7 +16,7 @@ from ``B0`` and is then re-estimated by RLS with the rest of its model. Prints t
    1 / 0.95 / 0.9. Steps after the fault to re-enter and hold the band (``--`` = not by
    k = 700), and the active rules' ``B^i`` at the end (the true ``B`` is ``0.6 e1``).
 
-    python benchmarks/learned_b_prior.py    # about a minute
+    python benchmarks/learned_b_prior.py    # about 4 s
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ the offending value and what would be valid, and never mutates its input.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,6 +22,19 @@ def _short(value: Any) -> str:
         value, np.ndarray
     ) else repr(value)
     return text if len(text) <= 120 else text[:117] + "..."
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the float array ``a`` is finite: a finite ``a . a`` (of its
+    flattened entries) proves it in one BLAS call; only one that overflows or is NaN needs
+    the entry-wise test."""
+    v = a.reshape(-1)
+    return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
+
+
+def largest_magnitude(a: Any) -> float:
+    """``max |a|`` over every entry (0 for an empty array; NaN if any entry is NaN)."""
+    return float(np.maximum.reduce(np.abs(a), axis=None, initial=0.0))
 
 
 def as_vector(name: str, value: Any, size: int | None = None) -> np.ndarray:

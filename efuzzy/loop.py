@@ -27,12 +27,18 @@ The designer never receives the plant; the learner never receives the designer.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
-from ._validation import as_vector, check_choice, check_int, check_range
+from ._validation import (
+    all_finite,
+    as_vector,
+    check_choice,
+    check_int,
+    check_range,
+    largest_magnitude,
+)
 from .controller import PDCController
 from .errors import DivergenceError, ValidationError
 from .learner import Learner
@@ -147,7 +153,7 @@ class ClosedLoop:
         """Advance one step; return the step's record (state, input, design, estimate)."""
         k, x, learner, controller = self.k, self.x, self.learner, self.controller
         e = self._measure()
-        valid = _finite(e)
+        valid = all_finite(e)
         if not valid:
             if self.on_invalid == "raise":
                 raise ValidationError(
@@ -171,10 +177,10 @@ class ClosedLoop:
         if self.reference is not None:
             record["r"] = self.reference(k)
         estimate = learner.predict_one(e, u) if valid else None
-        record.update(u=u, u_linear=u_lin, active=self.learner.n_active(e) if valid else 0,
+        record.update(u=u, u_linear=u_lin, active=learner.n_active(e) if valid else 0,
                       design=design, estimate=estimate, skipped=not valid)
         x_next = self.plant.step(k, x, u)
-        if not _bounded(x_next):
+        if not largest_magnitude(x_next) < DIVERGENCE_BOUND:  # also for NaN
             raise DivergenceError(
                 f"the plant state x(k={k + 1}) = {x_next} is not finite or beyond "
                 f"{DIVERGENCE_BOUND:g}: the plant diverged")
@@ -186,14 +192,3 @@ class ClosedLoop:
         self.k = k + 1
         return record
 
-
-def _finite(e: np.ndarray) -> bool:
-    """Whether every entry of the vector ``e`` is finite (a finite ``e.e`` implies it; one that
-    overflows takes the full test, the learner's own check of ``e`` warns of it anyway)."""
-    return (e.ndim == 1 and math.isfinite(e.dot(e))) or bool(np.isfinite(e).all())
-
-
-def _bounded(x: Any) -> bool:
-    """Whether every entry of ``x`` is finite and below :data:`DIVERGENCE_BOUND` in magnitude
-    (the largest magnitude is NaN if any entry is)."""
-    return bool(np.maximum.reduce(np.abs(x), axis=None, initial=0.0) < DIVERGENCE_BOUND)

@@ -163,55 +163,55 @@ def test_feasibility_tolerance_leaves_objective_problems_alone():
     assert np.array_equal(a.y, b.y) and a.iterations == b.iterations
 
 
+def solved_side_by_side(first: ClarabelDirect, second: ClarabelDirect):
+    """``(a, b, a certifies, b certifies)`` for 20 Henon problems each at c = 1, 2, 4."""
+    for c in (1, 2, 4):
+        for p in henon_design_problems(20, c):
+            a, b = first.solve(p), second.solve(p)
+            yield a, b, a.y is not None and check(p, a.y).ok, b.y is not None and check(p, b.y).ok
+
+
+def assert_same_certified_outcomes(outcomes: list[tuple[bool, bool]]) -> None:
+    assert all(a == b for a, b in outcomes)
+    assert any(a for a, _ in outcomes) and not all(a for a, _ in outcomes)
+
+
 def test_feasibility_tolerance_certifies_what_the_full_tolerance_certifies():
     loose = ClarabelDirect(early_stop="off")
     strict = ClarabelDirect(feasibility_tol=None, early_stop="off")
     outcomes = []
-    for c in (1, 2, 4):
-        for p in henon_design_problems(20, c):
-            a, b = loose.solve(p), strict.solve(p)
-            ok_a = a.y is not None and check(p, a.y).ok
-            ok_b = b.y is not None and check(p, b.y).ok
-            outcomes.append((ok_a, ok_b))
-            assert a.iterations <= b.iterations
-    assert all(a == b for a, b in outcomes)
-    assert any(a for a, _ in outcomes) and not all(a for a, _ in outcomes)
+    for a, b, ok_a, ok_b in solved_side_by_side(loose, strict):
+        outcomes.append((ok_a, ok_b))
+        assert a.iterations <= b.iterations
+    assert_same_certified_outcomes(outcomes)
 
 
 @pytest.mark.parametrize("early_stop", [1, "feasible"])
 def test_early_stop_returns_only_certified_points_or_the_full_solve(early_stop):
     early, full = ClarabelDirect(early_stop=early_stop), ClarabelDirect(early_stop="off")
     stopped = 0
-    for c in (1, 2, 4):
-        for p in henon_design_problems(20, c):
-            a, b = early.solve(p), full.solve(p)
-            if "early stop" in a.message:
-                stopped += 1
-                assert a.status is Status.OPTIMAL and check(p, a.y).ok
-                assert a.iterations < b.iterations
-                if early_stop == 1:
-                    assert a.iterations == 1
-            else:  # not stopped, or the stopped iterate did not certify: the full solve
-                assert a.status == b.status and a.iterations == b.iterations
-                assert (a.y is None and b.y is None) or np.array_equal(a.y, b.y)
+    for a, b, ok_a, _ in solved_side_by_side(early, full):
+        if "early stop" in a.message:
+            stopped += 1
+            assert a.status is Status.OPTIMAL and ok_a
+            assert a.iterations < b.iterations
+            if early_stop == 1:
+                assert a.iterations == 1
+        else:  # not stopped, or the stopped iterate did not certify: the full solve
+            assert a.status == b.status and a.iterations == b.iterations
+            assert (a.y is None and b.y is None) or np.array_equal(a.y, b.y)
     assert stopped > 0
 
 
 def test_feasible_early_stop_stops_exactly_the_problems_that_certify():
     """``"feasible"`` fires on iterates heading for a solution, never on a problem on its
     way to an infeasibility certificate (kappa/tau grows): those run to Clarabel's own end."""
-    early, full = ClarabelDirect(), ClarabelDirect(early_stop="off")
     outcomes = []
-    for c in (1, 2, 4):
-        for p in henon_design_problems(20, c):
-            a, b = early.solve(p), full.solve(p)
-            ok_a = a.y is not None and check(p, a.y).ok
-            ok_b = b.y is not None and check(p, b.y).ok
-            outcomes.append((ok_a, ok_b))
-            if not ok_b:
-                assert "early stop" not in a.message and a.iterations == b.iterations
-    assert all(a == b for a, b in outcomes)
-    assert any(a for a, _ in outcomes) and not all(a for a, _ in outcomes)
+    for a, b, ok_a, ok_b in solved_side_by_side(ClarabelDirect(), ClarabelDirect(early_stop="off")):
+        outcomes.append((ok_a, ok_b))
+        if not ok_b:
+            assert "early stop" not in a.message and a.iterations == b.iterations
+    assert_same_certified_outcomes(outcomes)
 
 
 @pytest.mark.parametrize("early_stop", [1, "feasible"])

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import largest_magnitude
 from ..errors import ValidationError
 from ..types import RuleBase
 
@@ -88,17 +89,12 @@ def _rules(rule_base: RuleBase, rules: Any) -> tuple[np.ndarray, tuple[int, ...]
     return idx.astype(np.intp, copy=False), listed
 
 
-def _largest(arr: np.ndarray) -> float:
-    """``max |arr|`` (0 for an empty array; NaN if any entry is NaN)."""
-    return np.maximum.reduce(np.abs(arr), axis=None, initial=0.0)
-
-
 def _check_models(idx: np.ndarray, **arrays: np.ndarray) -> None:
     """Refuse non-finite or badly scaled local models, naming the rules concerned."""
-    if _largest(np.concatenate([a.reshape(-1) for a in arrays.values()])) <= MAX_ENTRY:
+    if largest_magnitude(np.concatenate([a.reshape(-1) for a in arrays.values()])) <= MAX_ENTRY:
         return  # the common case in one pass; the loop below names the culprits
     for name, arr in arrays.items():
-        if _largest(arr) <= MAX_ENTRY:  # False for NaN and inf as well
+        if largest_magnitude(arr) <= MAX_ENTRY:  # False for NaN and inf as well
             continue
         flat = arr.reshape(len(idx), -1)
         bad = ~np.isfinite(flat).all(axis=1)
@@ -148,7 +144,7 @@ def local_models(rule_base: Any, x: Any, rules: Any, affine: str) -> LocalModels
         raise ValidationError(f"x must be a numeric state vector, got {x!r}") from None
     if xv.shape != (n,):
         raise ValidationError(f"x must have length {n} (the state dimension), got {xv.shape}")
-    if not _largest(xv) <= MAX_ENTRY:  # catches NaN and inf too
+    if not largest_magnitude(xv) <= MAX_ENTRY:  # catches NaN and inf too
         raise ValidationError(
             f"x must be finite and within +-{MAX_ENTRY:g} (rescale the states), got {xv.tolist()}"
         )

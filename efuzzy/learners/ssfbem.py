@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import granules
-from .._validation import as_matrix, as_vector, check_choice, check_range
+from .._validation import all_finite, as_matrix, as_vector, check_choice, check_range
 from ..errors import ValidationError
 from ..learner import Learner
 from ..types import RuleBase
@@ -207,7 +207,7 @@ class SSFBeM(Learner):
             type(value) is np.ndarray
             and value.dtype == np.float64
             and value.shape == (size,)
-            and math.isfinite(value.dot(value))
+            and all_finite(value)
         ):
             return value
         return as_vector(name, value, size)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from .._validation import all_finite
 from ..errors import ValidationError
 from .svec import smat, svec, svec_dim, triu_indices
 
@@ -87,12 +88,6 @@ class VariableBlock:
         out = np.empty((r, r), dtype=np.intp)
         out[rows, cols] = out[cols, rows] = self.start + np.arange(rows.size)
         return out
-
-
-def _all_finite(a: np.ndarray) -> bool:
-    """Whether every entry of the 1-D array ``a`` is finite (a finite ``a . a`` proves it
-    in one BLAS call; only an overflowing one needs the entry-wise test)."""
-    return math.isfinite(a.dot(a)) or bool(np.isfinite(a).all())
 
 
 def _layout(specs: Sequence[tuple[str, str, tuple[int, int]]]) -> tuple[VariableBlock, ...]:
@@ -270,7 +265,7 @@ class LMIProblem:
             raise ValidationError(f"G_data must have length nnz = {st.nnz}, got {g_data.shape}")
         if g0.shape != (st.n_rows,):
             raise ValidationError(f"g0 must have length n_rows = {st.n_rows}, got {g0.shape}")
-        if not (_all_finite(g_data) and _all_finite(g0)):
+        if not (all_finite(g_data) and all_finite(g0)):
             raise ValidationError("G_data and g0 must be finite (no NaN or inf)")
         margin = float(self.margin)
         if not (math.isfinite(margin) and margin >= 0.0):
