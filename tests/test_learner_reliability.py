@@ -6,18 +6,10 @@ import pickle
 
 import numpy as np
 import pytest
+from _streams import henon
 
 from efuzzy.errors import ValidationError
 from efuzzy.learners.ssfbem import SSFBeM
-
-
-def henon(steps, x0=(1.0, 0.0)):
-    x = np.empty((steps + 1, 2))
-    x[0] = x0
-    for k in range(steps):
-        x[k + 1] = (x[k, 1] + 1.0 - 1.4 * x[k, 0] * x[k, 0], 0.3 * x[k, 0])
-    return x
-
 
 U0 = np.zeros(1)
 

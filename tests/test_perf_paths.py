@@ -14,6 +14,7 @@ import pickle
 
 import numpy as np
 import pytest
+from _streams import henon
 
 from efuzzy import granules
 from efuzzy.designers.fuzzy_lyapunov import FuzzyLyapunov
@@ -32,12 +33,6 @@ from efuzzy.types import RuleBase, Status
 U0 = np.zeros(1)
 
 
-def henon(steps: int, x0=(1.0, 0.0)) -> np.ndarray:
-    x = np.empty((steps + 1, 2))
-    x[0] = x0
-    for k in range(steps):
-        x[k + 1] = (x[k, 1] + 1.0 - 1.4 * x[k, 0] ** 2, 0.3 * x[k, 0])
-    return x
 
 
 def literal_evaluate(z, lower, upper, rho):

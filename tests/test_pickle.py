@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from _streams import henon
 
 import efuzzy
 from efuzzy.controller import PDCController
@@ -22,12 +23,6 @@ from efuzzy.testing.faults import FaultySolver, SensorFaults
 U0 = np.zeros(1)
 
 
-def henon(steps, x0=(1.0, 0.0)):
-    x = np.empty((steps + 1, 2))
-    x[0] = x0
-    for k in range(steps):
-        x[k + 1] = (x[k, 1] + 1.0 - 1.4 * x[k, 0] * x[k, 0], 0.3 * x[k, 0])
-    return x
 
 
 def _arrays_equal(a, b) -> bool:
