@@ -5,7 +5,8 @@ solver and the PDC law. One call of :meth:`OnlineController.step` at step ``k``:
 
     y(k)                                       the caller's measurement (checked)
     e(k) = y(k) - x*                           learner coordinates (setpoint x*, or r(k))
-    learner.learn_one(e(k-1), u(k-1), e(k))    the last transition
+    learner.learn_one(e(k-1), u(k-1), e(k))    the last transition (and its detected
+                                               changes, ``learner.changes``)
     if control:
         rb = learner.rule_base()               the only thing the designer sees
         controller.update(rb, e(k))            redesign active rules whose models changed
@@ -270,8 +271,10 @@ class OnlineController:
                     "on_invalid='skip' to skip missing samples"
                 )
             self.skipped += 1
-        elif self._prev is not None:
+        changes = ()
+        if valid and self._prev is not None:
             learner.learn_one(self._prev[0], self._prev[1], e)
+            changes = learner.changes
         u = u_lin = self._zero_u
         design = None
         if control:
@@ -291,7 +294,7 @@ class OnlineController:
         if design is not None and design.deadline_missed:
             self.deadline_misses += 1
         row: dict[str, Any] = {"k": k, "x": y if state is None else state, "e": e,
-                               "rules": learner.n_rules}
+                               "rules": learner.n_rules, "changes": changes}
         if self.reference is not None:
             row["r"] = self.reference(k)
         estimate = learner.predict_one(e, u) if valid else None
