@@ -41,9 +41,10 @@ then store): :meth:`ChangeDetector.test` computes the outcome without touching a
 from __future__ import annotations
 
 import copy
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -79,27 +80,29 @@ class ChangeEvent:
     statistic: float
 
 
-@dataclass(frozen=True)
-class Outcome:
-    """What :meth:`ChangeDetector.test` found for the rules it was given (not yet stored)."""
+class Outcome(NamedTuple):
+    """What :meth:`ChangeDetector.test` found for the rules it was given (not yet stored).
 
-    rules: np.ndarray  # (r,) rules tested
-    sq: np.ndarray  # (r,) squared residual norms
-    z: np.ndarray  # (r,) normalised residuals (NaN while a rule warms up)
-    statistic: np.ndarray  # (r,) each rule's test statistic after this sample
-    fired: np.ndarray  # (r,) bool: its test fired
+    Plain lists, one entry per tested rule: a learner tests one to a few rules per sample,
+    where scalar arithmetic beats array calls.
+    """
+
+    rules: list[int]  # rules tested
+    sq: list[float]  # squared residual norms
+    z: list[float]  # normalised residuals (NaN while a rule warms up)
+    statistic: list[float]  # each rule's test statistic after this sample
+    fired: list[bool]  # its test fired
     objects: tuple[Any, ...] = ()  # detector objects of the tested rules (River), else ()
 
     @property
     def any(self) -> bool:
         """Whether some rule's test fired."""
-        return bool(self.fired.any())
+        return any(self.fired)
 
     def events(self, sample: int) -> tuple[ChangeEvent, ...]:
         """One :class:`ChangeEvent` per fired rule, at learner sample ``sample``."""
-        where = self.fired.nonzero()[0]
-        return tuple(ChangeEvent(sample, int(self.rules[i]), float(self.statistic[i]))
-                     for i in where)
+        return tuple(ChangeEvent(sample, rule, g) for rule, g, hit
+                     in zip(self.rules, self.statistic, self.fired, strict=True) if hit)
 
 
 class ChangeDetector(ABC):
@@ -118,41 +121,46 @@ class ChangeDetector(ABC):
              sumsq: np.ndarray, statistic: np.ndarray) -> Outcome:
         """Test one residual vector per rule (``rules`` (r,) distinct, ``residuals`` (r, n))
         against the per-rule arrays (module docstring); nothing is stored."""
-        sq = np.einsum("ij,ij->i", residuals, residuals)
-        n = count.take(rules)
-        ready = n >= self.warmup
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.sqrt(sq / (sumsq.take(rules) / n))
-        z[ready & (sq == 0.0)] = 0.0  # also where the reference level is 0
-        z[~ready] = np.nan
-        new, fired, objects = self._update(rules, statistic.take(rules), z, ready)
-        return Outcome(rules, sq, z, new, fired, objects)
+        sq = [sum(v * v for v in row) for row in residuals.tolist()]
+        z = []
+        for s, n, total in zip(sq, count.take(rules).tolist(), sumsq.take(rules).tolist(),
+                               strict=True):
+            if n < self.warmup:  # no reference level yet
+                z.append(math.nan)
+                continue
+            ref = total / n
+            z.append(math.sqrt(s / ref) if ref > 0.0 else (0.0 if s == 0.0 else math.inf))
+        rules_l = rules.tolist()
+        new, fired, objects = self._update(rules_l, statistic.take(rules).tolist(), z)
+        return Outcome(rules_l, sq, z, new, fired, objects)
 
     def commit(self, outcome: Outcome, count: np.ndarray, sumsq: np.ndarray,
                statistic: np.ndarray, restart: bool = False) -> None:
         """Store ``outcome`` in the per-rule arrays (in place); with ``restart`` every tested
         rule then starts afresh (no reference level, fresh test state)."""
-        rules = outcome.rules
         if restart:
-            count[rules] = 0
-            sumsq[rules] = 0.0
-            statistic[rules] = 0.0
+            count[outcome.rules] = 0
+            sumsq[outcome.rules] = 0.0
+            statistic[outcome.rules] = 0.0
             return
-        joins = self._joins_reference(outcome.z)
-        count[rules[joins]] += 1
-        sumsq[rules[joins]] += outcome.sq[joins]
-        statistic[rules] = outcome.statistic
+        for rule, s, zr, g in zip(outcome.rules, outcome.sq, outcome.z, outcome.statistic,
+                                  strict=True):
+            if self._joins_reference(zr):
+                count[rule] += 1
+                sumsq[rule] += s
+            statistic[rule] = g
 
-    def _joins_reference(self, z: np.ndarray) -> np.ndarray:
-        """Which samples, by normalised residual ``z`` (NaN: warming up), join the reference
-        level (default: every one)."""
-        return np.ones(z.shape, bool)
+    def _joins_reference(self, z: float) -> bool:
+        """Whether a sample with normalised residual ``z`` (NaN: warming up) joins the
+        reference level (default: every sample)."""
+        return True
 
     @abstractmethod
-    def _update(self, rules: np.ndarray, statistic: np.ndarray, z: np.ndarray,
-                ready: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[Any, ...]]:
+    def _update(self, rules: list[int], statistic: list[float],
+                z: list[float]) -> tuple[list[float], list[bool], tuple[Any, ...]]:
         """``(new statistic, fired, objects)`` of the tested rules after the normalised
-        residuals ``z`` (only ``ready`` rules may fire); must not modify anything."""
+        residuals ``z`` (NaN: the rule warms up, keeps its statistic and cannot fire); must
+        not modify anything."""
 
 
 class ResidualCUSUM(ChangeDetector):
@@ -180,13 +188,18 @@ class ResidualCUSUM(ChangeDetector):
         self.allowance = check_range("allowance", allowance, 0.0, low_open=True)
         self.threshold = check_range("threshold", threshold, 0.0, low_open=True)
 
-    def _update(self, rules: np.ndarray, statistic: np.ndarray, z: np.ndarray,
-                ready: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[Any, ...]]:
-        g = np.where(ready, np.maximum(0.0, statistic + z - self.allowance), statistic)
-        return g, ready & (g > self.threshold), ()
+    def _update(self, rules: list[int], statistic: list[float],
+                z: list[float]) -> tuple[list[float], list[bool], tuple[Any, ...]]:
+        new, fired = [], []
+        for g, zr in zip(statistic, z, strict=True):
+            if not math.isnan(zr):
+                g = max(0.0, g + zr - self.allowance)
+            new.append(g)
+            fired.append(g > self.threshold and not math.isnan(zr))
+        return new, fired, ()
 
-    def _joins_reference(self, z: np.ndarray) -> np.ndarray:
-        return ~(z > self.allowance)  # NaN (warming up) joins
+    def _joins_reference(self, z: float) -> bool:
+        return not z > self.allowance  # NaN (warming up) joins
 
 
 class RiverDetector(ChangeDetector):
@@ -228,20 +241,21 @@ class RiverDetector(ChangeDetector):
             return drift.PageHinkley(mode="up")
         return drift.ADWIN() if self.kind == "adwin" else drift.KSWIN(seed=0)
 
-    def _update(self, rules: np.ndarray, statistic: np.ndarray, z: np.ndarray,
-                ready: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[Any, ...]]:
-        fired = np.zeros(rules.shape, bool)
-        objects = []
-        for i, rule in enumerate(rules.tolist()):
-            det = self.detectors.get(rule)
-            if ready[i]:
+    def _update(self, rules: list[int], statistic: list[float],
+                z: list[float]) -> tuple[list[float], list[bool], tuple[Any, ...]]:
+        new, fired, objects = [], [], []
+        for rule, g, zr in zip(rules, statistic, z, strict=True):
+            det, hit = self.detectors.get(rule), False
+            if not math.isnan(zr):
                 det = self._make() if det is None else copy.deepcopy(det)
                 before = det.estimation if self.kind == "adwin" else (
                     list(det.window) if self.kind == "kswin" else None)
-                det.update(min(float(z[i]), 1e6))
-                fired[i] = det.drift_detected and self._rose(det, before, float(z[i]))
+                det.update(min(zr, 1e6))
+                hit, g = bool(det.drift_detected and self._rose(det, before, zr)), zr
+            new.append(g)
+            fired.append(hit)
             objects.append(det)
-        return np.where(ready, z, statistic), fired, tuple(objects)
+        return new, fired, tuple(objects)
 
     def _rose(self, det: Any, before: Any, z: float) -> bool:
         if self.kind == "page-hinkley":
@@ -256,7 +270,7 @@ class RiverDetector(ChangeDetector):
                statistic: np.ndarray, restart: bool = False) -> None:
         """:meth:`ChangeDetector.commit`, and the tested rules' River objects."""
         super().commit(outcome, count, sumsq, statistic, restart)
-        for rule, det in zip(outcome.rules.tolist(), outcome.objects, strict=True):
+        for rule, det in zip(outcome.rules, outcome.objects, strict=True):
             if restart:
                 self.detectors.pop(rule, None)
             elif det is not None:

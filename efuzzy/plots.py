@@ -30,6 +30,7 @@ from matplotlib.collections import PatchCollection
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import MaxNLocator
 
 __all__ = ["STYLE", "figure", "save", "state_columns", "phase_portrait", "granule_partition",
            "rule_evolution", "control_states", "control_phase", "fault_response",
@@ -236,6 +237,8 @@ def fault_response(trajectory: pd.DataFrame, control: tuple[int, int],
         ax.set_ylabel("detections")
         axes[-1, 0].step(part["k"], part["rules"], where="post", color=DATA_COLOR, lw=1.0)
         axes[-1, 0].set_ylabel("rules")
+        for ax in axes[-2:, 0]:
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         for i, ax in enumerate(axes[:, 0]):
             ax.axvspan(k_on, k_off, color="tab:blue", alpha=0.08, lw=0,
                        label="control on" if i == 0 else None)

@@ -61,7 +61,7 @@ def test_test_stores_nothing_and_restart_forgets_the_reference():
     feed(det, gaussian(100), state)
     before = pickle.dumps((det, state))
     out = det.test(RULES, 50.0 * np.ones((3, 2)), *state)
-    assert out.fired.all() and pickle.dumps((det, state)) == before
+    assert all(out.fired) and pickle.dumps((det, state)) == before
     assert [e.rule for e in out.events(7)] == [0, 1, 2] and out.events(7)[0].sample == 7
     det.commit(out, *state, restart=True)
     assert all(not a.any() for a in state)
