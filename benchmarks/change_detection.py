@@ -3,25 +3,31 @@
 Every detector of ``efuzzy.change`` (the default ``cusum`` and River's ``page-hinkley``,
 ``adwin``, ``kswin``) on the same cases, through the public API only:
 
-* false alarms: the stationary Henon map streamed open loop (``--steps``, default 10^5), the
-  Lozi and 3-D Henon rows of ``studies/plants.toml`` and the measurement-noise row
-  (std 0.001) for seeds 0-5, four designers each;
+* false alarms: the stationary Henon map streamed open loop (``--steps``, default 10^5) for
+  the learner configurations ``--configs`` (``rls_update:rho``), the Lozi map streamed open
+  loop, and the Lozi and 3-D Henon rows of ``studies/plants.toml`` and the measurement-noise
+  row (std 0.001) for seeds 0-5, four designers each;
 * the abrupt changes of ``studies/faults.toml`` (actuator fault at k = 550, constant jump and
-  effectiveness jump at k = 560), four designers: delay of the first detection and steps from
-  the change until the state re-enters and holds the 2 % band;
-* cost: microseconds per ``learn_one`` (best of 3, BLAS on one thread);
+  effectiveness jump at k = 560), four designers: ``simulate(..., change_at=...)``'s
+  ``detection_delay``, ``recovery_steps`` (from the change until the state re-enters and
+  holds the 2 % band) and ``detections``;
+* cost: microseconds per ``learn_one`` (ρ = 0.3, RLS on every active rule, after 3000
+  samples of the attractor), every detector and ``"off"`` timed interleaved by the harness
+  (BLAS on one thread);
 * what each half contributes (``--variants``): no detection; detection with B known;
   detection with B adaptive (the default); detection with B learned from the start;
-* memory: a 10^6-step open-loop stream whose alpha switches 1.4 <-> 1.3 every 10^4 steps
-  (the orbit stays bounded; switching the constant term 1 <-> 0.85 lets it escape): pickled
-  learner size, rules and detections every 10^5 steps (``--memory``).
+* memory (``--memory``): a 10^6-step open-loop stream whose alpha switches 1.4 <-> 1.3
+  every 10^4 steps (the orbit stays bounded; switching the constant term 1 <-> 0.85 lets it
+  escape): pickled learner size, rules and detections every 10^5 steps.
 
-    python benchmarks/change_detection.py                 # everything but --memory
-    python benchmarks/change_detection.py --memory        # the 10^6-step stream
-    python benchmarks/change_detection.py --variants      # known / adaptive / learned B
-    python benchmarks/change_detection.py --detectors cusum --steps 100000
+    python -m benchmarks.change_detection --detectors cusum   # the default detector
+    python -m benchmarks.change_detection --detectors page-hinkley adwin kswin \\
+        --steps 20000 --configs active:0.3                    # River's (slower)
+    python -m benchmarks.change_detection --variants          # known / adaptive / learned B
+    python -m benchmarks.change_detection --memory            # the 10^6-step stream
+    python -m benchmarks.change_detection --quick             # 10^4 steps, cusum, a look only
 
-Prints markdown tables (``--out FILE`` also writes them).
+Prints Markdown tables; ``--out FILE`` also writes them, under the harness's header.
 """
 
 from __future__ import annotations
@@ -29,12 +35,16 @@ from __future__ import annotations
 import argparse
 import pickle
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 import efuzzy
 from efuzzy.change import CHANGE_DETECTORS
+
+from .cases import henon_orbit
+from .harness import header, interleaved, machine_state, markdown_table, one_thread, us
 
 DESIGNERS = ("fuzzy-lyapunov", "feng-relaxed", "common-p", "lqr")
 #: Open-loop learner configurations of the false-alarm table, ``rls_update:rho``.
@@ -45,6 +55,13 @@ FAULTS = {
     "constant 1 -> 1.15 k = 560": ({"constant": [[560, 1.0], [560, 1.15]]}, 560),
     "effectiveness 1 -> 0.6 k = 560": ({"input_gain": [[560, 1.0], [560, 0.6]]}, 560),
 }
+VARIANTS = {
+    "no detection, B known": {"change_detection": "off", "input_model": "known"},
+    "detection, B known": {"input_model": "known"},
+    "detection, B adaptive (default)": {},
+    "detection, B learned from the start (prior e1)": {"input_model": "learned",
+                                                        "input_matrix": [[1.0], [0.0]]},
+}
 
 
 def learner(detector: str, **params):
@@ -52,15 +69,7 @@ def learner(detector: str, **params):
                                                 "change_detection": detector, **params})
 
 
-def henon_stream(steps: int) -> np.ndarray:
-    x = np.empty((steps + 1, 2))
-    x[0] = (1.0, 0.0)
-    for k in range(steps):
-        x[k + 1] = (x[k, 1] + 1.0 - 1.4 * x[k, 0] * x[k, 0], 0.3 * x[k, 0])
-    return x
-
-
-def lozi_stream(steps: int) -> np.ndarray:
+def lozi_orbit(steps: int) -> np.ndarray:
     """The ``lozi`` plant's orbit (a = 1.7, b = 0.5, x(0) = [1, 0]), u = 0."""
     plant, u = efuzzy.make("plant", "lozi"), np.zeros(1)
     x = np.empty((steps + 1, 2))
@@ -70,27 +79,24 @@ def lozi_stream(steps: int) -> np.ndarray:
     return x
 
 
-def stationary(detector: str, steps: int, rls_update: str, rho: float,
-               stream=henon_stream) -> tuple[int, int]:
-    """Detections and rules after ``steps`` samples of a stationary map (default Henon)."""
-    x, u = stream(steps), np.zeros(1)
-    model = learner(detector, rls_update=rls_update, rho=rho)
-    for k in range(steps):
+def stationary(detector: str, x: np.ndarray, rls_update: str, rho: float) -> int:
+    """Detections of a learner streamed the open-loop orbit ``x`` (u = 0)."""
+    model, u = learner(detector, rls_update=rls_update, rho=rho), np.zeros(1)
+    for k in range(len(x) - 1):
         model.learn_one(x[k], u, x[k + 1])
-    return model.n_changes, model.n_rules
+    return model.n_changes
 
 
-def closed_loop_alarms(detector: str) -> dict[str, tuple[int, int]]:
+def closed_loop_alarms(detector: str, seeds: int = 6) -> dict[str, tuple[int, int]]:
     """(detections, runs with a detection) on the stationary closed-loop rows."""
     cases = {
-        "lozi, fixed point (4 designers)": [
-            dict(plant="lozi", setpoint=[0.45454545, 0.22727273], designer=d)
-            for d in DESIGNERS],
-        "henon-3d, fixed point (4 designers)": [
-            dict(plant="henon-3d", setpoint=[0.88614066] * 3, designer=d) for d in DESIGNERS],
-        "henon, noise 0.001, seeds 0-5 (24 runs)": [
+        "lozi (4 designers)": [dict(plant="lozi", setpoint=[0.45454545, 0.22727273],
+                                    designer=d) for d in DESIGNERS],
+        "henon-3d (4)": [dict(plant="henon-3d", setpoint=[0.88614066] * 3, designer=d)
+                         for d in DESIGNERS],
+        f"noise 0.001, seeds 0-{seeds - 1} ({4 * seeds})": [
             dict(plant="henon", measurement_noise=0.001, seed=s, designer=d)
-            for d in DESIGNERS for s in range(6)],
+            for d in DESIGNERS for s in range(seeds)],
     }
     out = {}
     for name, runs in cases.items():
@@ -104,42 +110,34 @@ def closed_loop_alarms(detector: str) -> dict[str, tuple[int, int]]:
     return out
 
 
-VARIANTS = {
-    "no detection, B known": {"change_detection": "off", "input_model": "known"},
-    "detection, B known": {"input_model": "known"},
-    "detection, B adaptive (default)": {},
-    "detection, B learned from the start (prior e1)": {"input_model": "learned",
-                                                        "input_matrix": [[1.0], [0.0]]},
-}
-
-
-def fault(detector: str, case: str, designer: str, **params) -> tuple[int | None, int | None,
-                                                                         int]:
+def fault(detector: str, case: str, designer: str, **params) -> tuple:
     """(detection delay, recovery steps, detections) of one fault case."""
     schedule, change_at = FAULTS[case]
-    res = efuzzy.simulate(efuzzy.make("plant", "henon-tv", **schedule),
-                          learner(detector, **params), designer, "clarabel-direct", steps=700,
-                          control=(500, 700))
-    traj, settled = res.trajectory, res.metrics["settling_steps"]
-    hits = traj["k"][(traj["detections"] > 0) & (traj["k"] >= change_at)]
-    delay = int(hits.iloc[0] - change_at) if len(hits) else None
-    recovery = None if settled is None else 500 + settled - change_at
-    return delay, recovery, res.metrics["detections"]
+    m = efuzzy.simulate(efuzzy.make("plant", "henon-tv", **schedule),
+                        learner(detector, **params), designer, "clarabel-direct", steps=700,
+                        control=(500, 700), change_at=change_at).metrics
+    return m["detection_delay"], m["recovery_steps"], m["detections"]
 
 
-def cost(detector: str, samples: int = 5000) -> float:
-    """Microseconds per learn_one on the Henon attractor (rho = 0.3, active), best of 3."""
-    x, u = henon_stream(3000 + samples), np.zeros(1)
-    best = np.inf
-    for _ in range(3):
+def costs(detectors: list[str], samples: int = 2000, instances: int = 5) -> dict[str, float]:
+    """Microseconds per learn_one, median over ``instances`` warmed learners per detector,
+    timed interleaved."""
+    x, u = henon_orbit(3000 + instances * samples), np.zeros(1)
+
+    def method(detector: str, i: int) -> Callable[[], None]:
         model = learner(detector)
         for k in range(3000):
             model.learn_one(x[k], u, x[k + 1])
-        t = time.perf_counter()
-        for k in range(3000, 3000 + samples):
-            model.learn_one(x[k], u, x[k + 1])
-        best = min(best, (time.perf_counter() - t) / samples * 1e6)
-    return best
+        chunk = range(3000 + i * samples, 3000 + (i + 1) * samples)
+
+        def run() -> None:
+            for k in chunk:
+                model.learn_one(x[k], u, x[k + 1])
+        return run
+
+    timings = interleaved({d: [method(d, i) for i in range(instances)] for d in detectors},
+                          warmup=False)
+    return {d: t.median / samples for d, t in timings.items()}
 
 
 def memory(steps: int = 1_000_000, period: int = 10_000, every: int = 100_000) -> list[tuple]:
@@ -157,83 +155,80 @@ def memory(steps: int = 1_000_000, period: int = 10_000, every: int = 100_000) -
         model.learn_one(x, u, x_next)
         x = x_next
         if (k + 1) % every == 0:
-            rows.append((k + 1, len(pickle.dumps(model)), model.n_rules, model.n_changes))
+            rows.append((f"{k + 1:,}", f"{len(pickle.dumps(model)):,}", model.n_rules,
+                         model.n_changes))
     return rows
 
 
-def table(header: list[str], rows: list[list]) -> str:
-    def fmt(v):
-        return "--" if v is None else f"{v:.1f}" if isinstance(v, float) else str(v)
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
+def _cell(v) -> str:
+    return "--" if v is None else str(v)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--detectors", nargs="+", default=[d for d in CHANGE_DETECTORS if d != "off"])
+    ap.add_argument("--detectors", nargs="+", default=[d for d in CHANGE_DETECTORS if d != "off"],
+                    choices=[d for d in CHANGE_DETECTORS if d != "off"])
     ap.add_argument("--steps", type=int, default=100_000, help="stationary open-loop steps")
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS),
                     help="open-loop learner configurations, rls_update:rho")
     ap.add_argument("--memory", action="store_true", help="only the 10^6-step memory stream")
     ap.add_argument("--variants", action="store_true",
                     help="only the learner variants on the fault cases")
-    ap.add_argument("--out", help="also write the tables to this file")
-    args = ap.parse_args()
-    parts = []
+    ap.add_argument("--quick", action="store_true",
+                    help="cusum, 10^4 open-loop steps, two configurations, seeds 0-1")
+    ap.add_argument("--out", type=Path, help="also write the tables to this file")
+    args = ap.parse_args(argv)
+    seeds = 6
+    if args.quick:
+        args.detectors, args.steps, args.configs, seeds = ["cusum"], 10_000, CONFIGS[:3:2], 2
+    before, t0, parts = machine_state(), time.perf_counter(), []
 
     def emit(text: str) -> None:
         print(text + "\n", flush=True)
         parts.append(text)
 
-    with threadpool_limits(1):
+    with one_thread():
         if args.variants:
-            rows = []
-            for name, params in VARIANTS.items():
-                params = dict(params)
-                detector = params.pop("change_detection", "cusum")
-                rows.append([name, *(" / ".join(
-                    str(fault(detector, case, g, **params)[1] or "--")
-                    for g in ("fuzzy-lyapunov", "lqr")) for case in FAULTS)])
-            emit("Recovery steps after the change (fuzzy-lyapunov / lqr) per learner variant:"
-                 "\n\n" + table(["learner", *FAULTS], rows))
+            rows = [[name, *(" / ".join(_cell(fault(
+                        params.get("change_detection", "cusum"), case, g,
+                        **{k: v for k, v in params.items() if k != "change_detection"})[1])
+                        for g in ("fuzzy-lyapunov", "lqr")) for case in FAULTS)]
+                    for name, params in VARIANTS.items()]
+            emit("Recovery steps after the change (fuzzy-lyapunov / lqr) per learner "
+                 "variant:\n\n" + markdown_table(["learner", *FAULTS], rows))
         elif args.memory:
-            rows = memory()
             emit("Memory over 10^6 steps, alpha 1.4 <-> 1.3 every 10^4 steps (cusum):\n\n"
-                 + table(["k", "pickled learner (bytes)", "rules", "detections"], rows))
+                 + markdown_table(["k", "pickled learner (bytes)", "rules", "detections"],
+                                  memory()))
         else:
+            henon, lozi = henon_orbit(args.steps), lozi_orbit(args.steps)
             rows = []
             for d in args.detectors:
-                counts = [stationary(d, args.steps, c.split(":")[0], float(c.split(":")[1]))[0]
+                counts = [stationary(d, henon, c.split(":")[0], float(c.split(":")[1]))
                           for c in args.configs]
-                lozi = [stationary(d, args.steps, upd, 0.3, lozi_stream)[0]
-                        for upd in ("winner", "active")]
-                loops = closed_loop_alarms(d)
-                rows.append([d, *counts, *lozi,
-                             *(f"{n} ({r} runs)" for n, r in loops.values())])
-            emit(f"False alarms (detections on stationary data; open loop {args.steps} Henon "
-                 "steps):\n\n" + table(
-                     ["detector", *(f"open loop {c}" for c in args.configs),
-                      "lozi open loop winner:0.3", "lozi open loop active:0.3",
-                      *closed_loop_names()], rows))
+                counts += [stationary(d, lozi, upd, 0.3) for upd in ("winner", "active")]
+                loops = closed_loop_alarms(d, seeds)
+                rows.append([d, *counts, *(f"{n} ({r} runs)" for n, r in loops.values())])
+            emit(f"False alarms (detections on stationary data; open loop {args.steps:,} "
+                 "steps):\n\n" + markdown_table(
+                     ["detector", *(f"henon {c}" for c in args.configs), "lozi winner:0.3",
+                      "lozi active:0.3", *loops], rows))
             rows = []
             for d in args.detectors:
                 for case in FAULTS:
                     cells = [fault(d, case, g) for g in DESIGNERS]
-                    rows.append([d, case, *(f"{c[0] if c[0] is not None else '--'} / "
-                                            f"{c[1] if c[1] is not None else '--'} / {c[2]}"
-                                            for c in cells)])
+                    rows.append([d, case, *(" / ".join(_cell(v) for v in c) for c in cells)])
             emit("Abrupt changes: detection delay / recovery steps / detections, from the "
-                 "change:\n\n" + table(["detector", "case", *DESIGNERS], rows))
-            emit("Cost per learn_one (us, rho = 0.3, active, best of 3):\n\n" + table(
-                ["detector", "us"], [[d, cost(d)] for d in ("off", *args.detectors)]))
+                 "change:\n\n" + markdown_table(["detector", "case", *DESIGNERS], rows))
+            per = costs(["off", *args.detectors])
+            emit("Cost per learn_one (us, rho = 0.3, active, median of 5 interleaved "
+                 "instances):\n\n" + markdown_table(
+                     ["detector", "us", "ratio to off"],
+                     [[d, us(t), f"{t / per['off']:.2f}"] for d, t in per.items()]))
     if args.out:
-        with open(args.out, "w") as fh:
-            fh.write("\n\n".join(parts) + "\n")
-
-
-def closed_loop_names() -> list[str]:
-    return ["lozi (4 designers)", "henon-3d (4)", "noise 0.001, seeds 0-5 (24)"]
+        command = "python -m benchmarks.change_detection"
+        args.out.write_text(header("Change detection", command, time.perf_counter() - t0,
+                                   before) + "\n" + "\n".join(parts) + "\n")
 
 
 if __name__ == "__main__":

@@ -11,9 +11,10 @@ from ``B0`` and is then re-estimated by RLS with the rest of its model. Prints t
    the rules' ``B^i`` are from the prior (largest entry of ``|B^i - B0|``, over the rules
    active at the last state and over all rules) and from the true ``B`` (active rules).
 2. The Henon actuator fault of ``studies/plants.toml`` (at k = 550 the constant 1 -> 0.85 and
-   the input gain 1 -> 0.6; 700 steps, control on [500, 700)), fuzzy-lyapunov, rho = 0.3:
-   learned ``B`` with prior ``e1`` against the known ``B = e1``, each at forgetting
-   1 / 0.95 / 0.9. Steps after the fault to re-enter and hold the band (``--`` = not by
+   the input gain 1 -> 0.6; 700 steps, control on [500, 700)), fuzzy-lyapunov, rho = 0.3,
+   without change detection (forgetting alone; ``benchmarks.change_detection --variants``
+   measures detection): learned ``B`` with prior ``e1`` against the known ``B = e1``, each
+   at forgetting 1 / 0.95 / 0.9. Steps after the fault to re-enter and hold the band (``--`` = not by
    k = 700), and the active rules' ``B^i`` at the end (the true ``B`` is ``0.6 e1``).
 
     python -m benchmarks.learned_b_prior    # seconds
@@ -81,7 +82,7 @@ def actuator_fault() -> None:
                             input_gain=[[FAULT_AT, 1.0], [FAULT_AT, 0.6]])
         learner = efuzzy.make("learner", "ss-fbem", rho=0.3, rls_update="active",
                               forgetting=forgetting, input_model=input_model,
-                              input_matrix=[[1.0], [0.0]])
+                              input_matrix=[[1.0], [0.0]], change_detection="off")
         result = efuzzy.simulate(plant, learner, "fuzzy-lyapunov", steps=700,
                                  control=(500, 700))
         m = result.metrics

@@ -3,6 +3,7 @@
 import pickle
 
 import numpy as np
+import pandas as pd
 import pytest
 from _streams import henon
 from hypothesis import given, settings
@@ -11,7 +12,9 @@ from hypothesis import strategies as st
 import efuzzy
 from efuzzy.change import CHANGE_DETECTORS, ChangeEvent, ResidualCUSUM, make_detector
 from efuzzy.errors import ValidationError
+from efuzzy.history import columns
 from efuzzy.learners import SSFBeM
+from efuzzy.prediction import predict_stream
 
 RULES = np.array([0, 1, 2])
 
@@ -149,11 +152,14 @@ def test_the_defaults_are_todays_learner_bit_for_bit_on_a_stationary_loop():
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
+GAIN_FAULT = {"input_gain": [[560, 1.0], [560, 0.6]]}
+
+
 @pytest.fixture(scope="module")
 def gain_fault():
-    plant = efuzzy.make("plant", "henon-tv", input_gain=[[560, 1.0], [560, 0.6]])
+    plant = efuzzy.make("plant", "henon-tv", **GAIN_FAULT)
     return efuzzy.simulate(plant, SSFBeM(rho=0.3, rls_update="active"), "fuzzy-lyapunov",
-                           steps=700, control=(500, 700))
+                           steps=700, control=(500, 700), change_at=560)
 
 
 def test_after_a_detection_only_the_reopened_rules_learn_their_input_matrix(gain_fault):
@@ -176,6 +182,63 @@ def test_detections_are_trajectory_events_and_metrics(gain_fault):
     assert np.all(hits["detection_statistic"] > 0) and np.all(hits["detection_rules"] != "")
     quiet = traj[traj["detections"] == 0]
     assert quiet["detection_statistic"].isna().all() and (quiet["detection_rules"] == "").all()
+
+
+def test_the_change_metrics_count_from_the_change(gain_fault):
+    m = gain_fault.metrics
+    assert m["recovery_steps"] == 500 + m["settling_steps"] - 560 > 0
+    assert m["detection_delay"] == m["first_detection"] - 560 >= 0
+    assert m["detections_before_change"] == 0
+    quiet = efuzzy.simulate("henon", SSFBeM(rho=0.3, rls_update="active"), "lqr", steps=600,
+                            control=(500, 600), change_at=550).metrics
+    assert quiet["recovery_steps"] == 0  # settled before the "change" and never left the band
+    assert quiet["detection_delay"] is None and quiet["detections_before_change"] == 0
+
+
+@pytest.mark.parametrize("change_at", [-1, 700, 2.5])
+def test_a_change_step_outside_the_run_is_refused(change_at):
+    with pytest.raises(ValidationError, match="change_at"):
+        efuzzy.simulate("henon", SSFBeM(), None, steps=700, control=None, change_at=change_at)
+
+
+def test_the_user_loop_logs_the_detections_simulate_records(gain_fault):
+    plant = efuzzy.make("plant", "henon-tv", **GAIN_FAULT)
+    ctl = efuzzy.OnlineController(SSFBeM(rho=0.3, rls_update="active"), "fuzzy-lyapunov")
+    x = np.asarray(plant.x0, float)
+    for k in range(700):
+        u = ctl.step(x, control=500 <= k < 700)
+        x = plant.step(k, x, u)
+    log, traj = ctl.log, gain_fault.trajectory
+    assert list(log.columns) == list(traj.columns)
+    for col in ("x1", "x2", "u1", "detections", "detection_rules", "detection_statistic"):
+        pd.testing.assert_series_equal(log[col], traj[col])
+    assert log["detections"].sum() == ctl.learner.n_changes > 0
+
+
+def test_the_prediction_stream_logs_an_open_loop_detection():
+    plant = efuzzy.make("plant", "henon-tv", constant=[[1500, 1.0], [1500, 0.85]])
+    res = predict_stream(plant, SSFBeM(rho=0.3, rls_update="active"), 1600)
+    traj = res.trajectory
+    assert list(traj.columns) == columns(2, 1)
+    hits = traj[traj["detections"] > 0]
+    assert len(hits) and 1500 < hits["k"].iloc[0] <= 1506
+    assert hits["detection_statistic"].gt(ResidualCUSUM().threshold).all()
+
+
+def test_a_learner_without_a_detector_logs_no_detection():
+    learner = efuzzy.make("learner", "rls-affine")
+    res = efuzzy.simulate("henon", learner, None, steps=50, control=None)
+    assert learner.changes == () and res.metrics["detections"] == 0
+    assert res.metrics["first_detection"] is None
+    assert (res.trajectory["detection_rules"] == "").all()
+
+
+def test_the_adaptive_input_model_needs_an_input_matrix_for_several_inputs():
+    with pytest.raises(ValidationError, match="input_model='adaptive'.*input_matrix"):
+        SSFBeM().learn_one(np.zeros(2), np.zeros(2), np.zeros(2))
+    learner = SSFBeM(input_matrix=np.eye(2))
+    learner.learn_one(np.zeros(2), np.zeros(2), np.ones(2))
+    assert learner.n_rules == 1
 
 
 FAULTS = {

@@ -61,3 +61,44 @@ def test_control_figures_use_the_window_and_bands_of_the_run_they_draw(tmp_path,
                      "store", "study.json", "study.toml", "summary.md"]
     assert list((tmp_path / ".writers").iterdir()) == []
     assert len(pd.read_parquet(tmp_path / "results.parquet")) == 2
+
+
+FAULT = '''
+name = "fault"
+experiment = "closed-loop"
+[params]
+history = true
+steps = 120
+control = [60, 120]
+change_at = 90
+[plant]
+name = "henon-tv"
+[plant.params]
+constant = [[90, 1.0], [90, 1.15]]
+[learner]
+name = "ss-fbem"
+[designer]
+name = "lqr"
+[[figures]]
+kind = "fault-response"
+file = "fault.png"
+'''
+
+
+def test_the_fault_figure_draws_the_change_and_the_detections_of_its_run(tmp_path,
+                                                                         monkeypatch):
+    drawn = {}
+    real = plots.fault_response
+
+    def spy(trajectory, control, bands, change_at, **kwargs):
+        drawn.update(control=control, change_at=change_at, columns=set(trajectory.columns))
+        return real(trajectory, control, bands, change_at, **kwargs)
+
+    monkeypatch.setattr(plots, "fault_response", spy)
+    result = run_study(Study.from_text(FAULT, "fault.toml"), tmp_path, progress="quiet")
+    assert result.failed == 0 and "not drawn" not in result.summary
+    assert drawn["control"] == (60, 120) and drawn["change_at"] == 90
+    assert {"detections", "detection_rules", "detection_statistic", "rules"} <= drawn["columns"]
+    assert (tmp_path / "fault.png").stat().st_size > 0
+    row = result.results.iloc[0]
+    assert {"recovery_steps", "detection_delay", "detections_before_change"} <= set(row.index)

@@ -323,9 +323,24 @@ def test_a_figure_whose_runs_store_no_trajectory_is_refused_at_load():
     assert "control" in msg
 
 
+def test_a_fault_response_figure_needs_the_change_step_of_the_runs_it_draws():
+    msg = problems(CONTROL_GRID + '[[figures]]\nkind = "fault-response"\n')
+    assert "needs [params] change_at to be set" in msg and "null in 2 of them" in msg
+    changing = CONTROL_GRID.replace("history = true\n", "history = true\nchange_at = 25\n")
+    msg = problems(changing + '[[figures]]\nkind = "fault-response"\nchange_at = 25\n')
+    assert "unknown key 'change_at'" in msg  # the step is the run's, not the figure's
+    assert study('[[figures]]\nkind = "fault-response"\n', base=changing).figures
+
+
+def test_a_change_step_outside_the_run_is_refused_at_load():
+    msg = problems(CLOSED.replace("control = [20, 30]\n",
+                                  "control = [20, 30]\nchange_at = 30\n"))
+    assert "change_at must be an integer in [0, 29], got 30" in msg
+
+
 def test_validating_a_study_imports_no_plotting_stack():
     code = ("import sys\nfrom efuzzy.study import load\n"
-            "for name in ('table1', 'table2', 'robustness'):\n"
+            "for name in ('table1', 'table2', 'robustness', 'faults'):\n"
             f"    load({str(ROOT / 'studies')!r} + '/' + name + '.toml')\n"
             "assert 'efuzzy.study.report' not in sys.modules\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))\n")
