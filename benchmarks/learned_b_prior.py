@@ -14,8 +14,9 @@ from ``B0`` and is then re-estimated by RLS with the rest of its model. Prints t
    the input gain 1 -> 0.6; 700 steps, control on [500, 700)), fuzzy-lyapunov, rho = 0.3,
    without change detection (forgetting alone; ``benchmarks.change_detection --variants``
    measures detection): learned ``B`` with prior ``e1`` against the known ``B = e1``, each
-   at forgetting 1 / 0.95 / 0.9. Steps after the fault to re-enter and hold the band (``--`` = not by
-   k = 700), and the active rules' ``B^i`` at the end (the true ``B`` is ``0.6 e1``).
+   at forgetting 1 / 0.95 / 0.9. Steps after the fault to re-enter and hold the band
+   (``--`` = not by k = 700), and the active rules' ``B^i`` at the end (the true ``B`` is
+   ``0.6 e1``).
 
     python -m benchmarks.learned_b_prior    # seconds
 """
