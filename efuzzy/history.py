@@ -29,6 +29,11 @@ Every driver of the loop (:func:`efuzzy.simulate`, :func:`efuzzy.prediction.pred
 ``saturated``, ``deadline_missed``
     the law's input left the input limits and was clipped; the design overran the deadline
     (its result was discarded).
+``detections``, ``detection_rules``, ``detection_statistic``
+    the abrupt changes the learner detected in the transition it learnt at this step
+    (``learner.changes``, :mod:`efuzzy.change`): how many rules fired, their indices
+    (space-separated, ``""`` without a detection) and the largest test statistic (NaN
+    without a detection).
 
 A history is written in chunks of ``chunk_rows`` rows. The last row stays in memory until
 the next one arrives, so a driver can :meth:`History.retract` it (a simulated step whose
@@ -63,7 +68,8 @@ def columns(n: int, m: int, reference: bool = False) -> list[str]:
     names += [f"xhat{j + 1}" for j in range(n)]
     if reference:
         names += [f"r{j + 1}" for j in range(n)]
-    return names + ["saturated", "deadline_missed"]
+    return names + ["saturated", "deadline_missed", "detections", "detection_rules",
+                    "detection_statistic"]
 
 
 def history_target(history: Any) -> Path | None | bool:
@@ -122,6 +128,11 @@ def _frame(rows: list[Mapping[str, Any]], n: int, m: int, reference: bool) -> pd
     cols["saturated"] = np.array([r["saturated"] for r in rows], bool)
     cols["deadline_missed"] = np.array([d is not None and d.deadline_missed for d in designs],
                                        bool)
+    changes = [r["changes"] for r in rows]
+    cols["detections"] = np.array([len(c) for c in changes], dtype=np.int64)
+    cols["detection_rules"] = [" ".join(str(e.rule) for e in c) for c in changes]
+    cols["detection_statistic"] = np.array(
+        [max((e.statistic for e in c), default=np.nan) for c in changes], float)
     return pd.DataFrame(cols)
 
 

@@ -361,7 +361,8 @@ def test_a_closed_loop_streams_its_history_to_a_file(tmp_path, suffix):
     if suffix == ".parquet":
         table = pd.read_parquet(path)
     else:
-        table = pd.read_csv(path, dtype={"design_message": str}).fillna({"design_message": ""})
+        text = {"design_message": str, "detection_rules": str}
+        table = pd.read_csv(path, dtype=text).fillna(dict.fromkeys(text, ""))
     pd.testing.assert_frame_equal(table, res.trajectory, check_dtype=suffix == ".parquet")
     ref = efuzzy.simulate("henon", SSFBeM(rho=0.3), PerRuleLQR(), steps=530,
                           control=(500, 530))

@@ -41,16 +41,18 @@ def vector(name: str, value: Any, size: int | None) -> np.ndarray:
 
 
 def require_input_matrix(m: int, input_matrix: np.ndarray | None, input_model: str) -> None:
-    """Refuse ``m > 1`` inputs with ``input_model="known"`` and no ``input_matrix``.
+    """Refuse ``m > 1`` inputs with no ``input_matrix`` unless ``input_model="learned"``
+    (``"known"``, and SS-FBeM's ``"adaptive"`` until a change is detected, use ``B``).
 
     Raises
     ------
     ValidationError
         Naming ``u``, ``input_matrix`` and ``input_model``.
     """
-    if m > 1 and input_matrix is None and input_model == "known":
+    if m > 1 and input_matrix is None and input_model != "learned":
         raise ValidationError(
-            f"u has {m} entries but no input_matrix was given: with input_model='known' the "
+            f"u has {m} entries but no input_matrix was given: with input_model="
+            f"{input_model!r} the "
             f"learner needs the (n, {m}) input matrix B (pass input_matrix=...), or "
             f"input_model='learned' to learn B^i from the data; it does not assume that "
             f"only the first input acts")

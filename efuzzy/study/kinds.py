@@ -84,6 +84,8 @@ def _check_closed_loop(config: Mapping[str, Any], seeds: Sequence[int]) -> None:
     if p["control"] is not None and loop.k_off > steps:
         raise ValidationError(f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= "
                               f"steps={steps}, got {p['control']!r}")
+    if p["change_at"] is not None:
+        check_int("change_at", p["change_at"], 0, steps - 1)
 
 
 @experiment(
@@ -96,7 +98,7 @@ def _check_closed_loop(config: Mapping[str, Any], seeds: Sequence[int]) -> None:
         "bands": None,
         "setpoint": None, "x0": None, "measurement_noise": 0.0, "process_noise": 0.0,
         "on_invalid": "raise", "history": False, "reference": None, "tracking": "feedforward",
-        "label": None,
+        "label": None, "change_at": None,
     },
 )
 def closed_loop(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
@@ -105,6 +107,9 @@ def closed_loop(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
     The noise generator is seeded with ``seed``. With ``history = true`` the trajectory is
     returned as an artifact (Figures 5-6 are drawn from it). ``label`` is free text naming
     the scenario in the result table (e.g. a pivot index); the run does not read it.
+    ``change_at`` is the step at which the scenario's plant changes (None: it does not); it
+    adds the metrics ``recovery_steps``, ``detection_delay`` and ``detections_before_change``
+    (:func:`efuzzy.simulate`).
     """
     p = config["params"]
     res = simulate(
@@ -115,6 +120,7 @@ def closed_loop(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
         bands=p["bands"],
         measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
         on_invalid=p["on_invalid"], reference=p["reference"], tracking=p["tracking"],
+        change_at=p["change_at"],
     )
     out: dict[str, Any] = dict(res.metrics)
     if p["history"]:
