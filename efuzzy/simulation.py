@@ -19,7 +19,7 @@ from .online import OnlineController
 from .plant import check_plant
 from .plants.adapters import as_plant
 
-__all__ = ["simulate", "SimulationResult"]
+__all__ = ["simulate", "prepare_simulation", "Simulation", "SimulationResult"]
 
 
 @dataclass
@@ -134,6 +134,110 @@ def _change_metrics(traj: pd.DataFrame, settled: int | None, k_on: int,
     }
 
 
+@dataclass
+class Simulation:
+    """A checked, built closed loop that :meth:`run` steps and measures
+    (from :func:`prepare_simulation`)."""
+
+    loop: ClosedLoop
+    record: History = field(repr=False)
+    steps: int
+    window: tuple[int, int]
+    bands: np.ndarray | None
+    change_at: int | None
+    history_path: os.PathLike | None
+
+    def run(self) -> SimulationResult:
+        """Step the loop ``steps`` times (or until the plant diverges) and measure the run;
+        see :func:`simulate`."""
+        loop, online, record, window = self.loop, self.loop.online, self.record, self.window
+        n, m = loop.plant.n_states, loop.plant.n_inputs
+        diverged_at = None
+        try:
+            with threadpool_limits(1):
+                for _ in range(self.steps):
+                    try:
+                        loop.step()
+                    except DivergenceError:
+                        diverged_at = loop.k
+                        break
+        finally:
+            online.close()
+        traj = record.frame()
+        target = (np.broadcast_to(loop.setpoint, (len(traj), n))
+                  if loop.reference is None else loop.reference.samples(len(traj)))
+        metrics = _metrics(traj, n, m, window[0], window[1], target, self.bands,
+                           online.learner.n_rules)
+        metrics["diverged_at"] = diverged_at
+        if diverged_at is not None and diverged_at < window[1]:
+            metrics.update(settling_steps=None, energy=float("inf"), final_error=float("inf"))
+            if loop.reference is not None:
+                metrics.update(tracking_error=float("nan"), tracking_error_max=float("nan"))
+        if self.change_at is not None:
+            metrics.update(_change_metrics(traj, metrics.get("settling_steps"), window[0],
+                                           self.change_at))
+        return SimulationResult(traj, metrics, loop, self.history_path)
+
+
+def prepare_simulation(
+    plant: Any,
+    learner: Any,
+    designer: Any = None,
+    solver: Any = None,
+    steps: int = 600,
+    control: tuple[int, int] | None = (500, 600),
+    x0: Any = None,
+    *,
+    fallback: str = "relax",
+    unexplored: str = "nearest",
+    setpoint: Any = None,
+    bands: Any = None,
+    measurement_noise: float = 0.0,
+    process_noise: float = 0.0,
+    seed: int = 0,
+    on_invalid: str = "raise",
+    reference: Any = None,
+    tracking: str = "feedforward",
+    input_limits: Any = None,
+    deadline: float | None = None,
+    history: bool | str | os.PathLike = True,
+    chunk_rows: int = 65_536,
+    change_at: int | None = None,
+) -> Simulation:
+    """Check every argument of :func:`simulate` and build its loop, without stepping it.
+
+    Takes the parameters of :func:`simulate`; :meth:`Simulation.run` runs it. A study
+    checks its configurations with this before any run starts. Raises
+    :class:`~efuzzy.errors.ValidationError` for the first bad argument.
+    """
+    steps = check_int("steps", steps, 1)
+    window = check_window(control, steps)
+    if change_at is not None:
+        change_at = check_int("change_at", change_at, 0, steps - 1)
+    path = history_target(history)
+    if path is False:
+        raise ValidationError("history=False: simulate measures the run from its trajectory; "
+                              "give True (in memory) or a file path")
+    plant = as_plant(plant)
+    check_plant(plant)
+    n, m = plant.n_states, plant.n_inputs
+    if bands is not None:
+        bands = as_vector("bands", bands, n)
+        if np.any(bands < 0):
+            raise ValidationError(f"bands must be non-negative, got {bands.tolist()}")
+    record = History(n, m, reference=reference is not None, target=path, keep=True,
+                     chunk_rows=chunk_rows)
+    online = OnlineController(
+        learner, designer, solver, setpoint=setpoint,
+        input_limits=plant.input_limits if input_limits is None else input_limits,
+        deadline=deadline, fallback=fallback, on_invalid=on_invalid, unexplored=unexplored,
+        reference=reference, tracking=tracking, n_states=n, n_inputs=m, history=record)
+    loop = ClosedLoop(plant, online, control=window, x0=x0,
+                      measurement_noise=measurement_noise, process_noise=process_noise,
+                      seed=seed)
+    return Simulation(loop, record, steps, window, bands, change_at, path or None)
+
+
 def simulate(
     plant: Any,
     learner: Any,
@@ -216,54 +320,10 @@ def simulate(
         input peaks are taken over the steps ``k_on <= k < k_off`` at which the controller acts
         (``settling_steps`` is None when the state is outside the band at ``k_off - 1``).
     """
-    steps = check_int("steps", steps, 1)
-    window = check_window(control, steps)
-    if change_at is not None:
-        change_at = check_int("change_at", change_at, 0, steps - 1)
-    path = history_target(history)
-    if path is False:
-        raise ValidationError("history=False: simulate measures the run from its trajectory; "
-                              "give True (in memory) or a file path")
-    plant = as_plant(plant)
-    check_plant(plant)
-    n, m = plant.n_states, plant.n_inputs
-    if bands is not None:
-        bands = as_vector("bands", bands, n)
-        if np.any(bands < 0):
-            raise ValidationError(f"bands must be non-negative, got {bands.tolist()}")
-    record = History(n, m, reference=reference is not None, target=path, keep=True,
-                     chunk_rows=chunk_rows)
-    online = OnlineController(
-        learner, designer, solver, setpoint=setpoint,
-        input_limits=plant.input_limits if input_limits is None else input_limits,
-        deadline=deadline, fallback=fallback, on_invalid=on_invalid, unexplored=unexplored,
-        reference=reference, tracking=tracking, n_states=n, n_inputs=m, history=record)
-    loop = ClosedLoop(plant, online, control=window, x0=x0,
-                      measurement_noise=measurement_noise, process_noise=process_noise,
-                      seed=seed)
-    diverged_at = None
-    try:
-        with threadpool_limits(1):
-            for _ in range(steps):
-                try:
-                    loop.step()
-                except DivergenceError:
-                    diverged_at = loop.k
-                    break
-    finally:
-        online.close()
-    traj = record.frame()
-    target = (np.broadcast_to(loop.setpoint, (len(traj), n))
-              if loop.reference is None else loop.reference.samples(len(traj)))
-    metrics = _metrics(traj, n, m, window[0], window[1], target, bands,
-                       online.learner.n_rules)
-    metrics["diverged_at"] = diverged_at
-    if diverged_at is not None and diverged_at < window[1]:
-        metrics.update(settling_steps=None, energy=float("inf"), final_error=float("inf"))
-        if loop.reference is not None:
-            metrics.update(tracking_error=float("nan"), tracking_error_max=float("nan"))
-    if change_at is not None:
-        metrics.update(_change_metrics(traj, metrics.get("settling_steps"), window[0],
-                                       change_at))
-    return SimulationResult(traj, metrics, loop, path or None)
-
+    return prepare_simulation(
+        plant, learner, designer, solver, steps, control, x0, fallback=fallback,
+        unexplored=unexplored, setpoint=setpoint, bands=bands,
+        measurement_noise=measurement_noise, process_noise=process_noise, seed=seed,
+        on_invalid=on_invalid, reference=reference, tracking=tracking,
+        input_limits=input_limits, deadline=deadline, history=history, chunk_rows=chunk_rows,
+        change_at=change_at).run()

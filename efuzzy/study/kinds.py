@@ -13,13 +13,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .._validation import as_vector, check_choice, check_int
-from ..controller import FALLBACKS, UNEXPLORED, PDCController
-from ..errors import ValidationError
-from ..loop import ON_INVALID, ClosedLoop
+from .._validation import check_choice, check_int
+from ..loop import ON_INVALID
 from ..memberships import BoxGranules
 from ..prediction import granule_table, predict_stream
-from ..simulation import simulate
+from ..simulation import prepare_simulation, simulate
 from .experiments import build, experiment
 
 __all__ = ["prediction", "closed_loop"]
@@ -61,31 +59,23 @@ def prediction(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ closed loop
-def _check_closed_loop(config: Mapping[str, Any], seeds: Sequence[int]) -> None:
-    """What :func:`efuzzy.simulate` checks before its first step, for every seed (the
-    smallest is ``seeds[0]``): the plug-ins, the controller, the bands and the loop built from
-    the configuration, and a control window inside the run."""
+def _simulation_arguments(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """The arguments of :func:`efuzzy.simulate` for one configuration and seed."""
     p = config["params"]
-    steps = check_int("steps", p["steps"], 1)
-    plant, learner = build(config, "plant"), build(config, "learner")
-    designer, solver = build(config, "designer"), build(config, "solver")
-    check_choice("fallback", p["fallback"], FALLBACKS)
-    check_choice("unexplored", p["unexplored"], UNEXPLORED)
-    controller = None if designer is None else PDCController(
-        designer, solver, p["fallback"], p["unexplored"])
-    if p["bands"] is not None:
-        bands = as_vector("bands", p["bands"], plant.n_states)
-        if (bands < 0).any():
-            raise ValidationError(f"bands must be non-negative, got {p['bands']}")
-    loop = ClosedLoop(
-        plant, learner, controller, p["control"], p["x0"], p["setpoint"],
-        p["measurement_noise"], p["process_noise"], seeds[0], p["on_invalid"],
-        p["reference"], p["tracking"])
-    if p["control"] is not None and loop.k_off > steps:
-        raise ValidationError(f"control must be (k_on, k_off) with 0 <= k_on <= k_off <= "
-                              f"steps={steps}, got {p['control']!r}")
-    if p["change_at"] is not None:
-        check_int("change_at", p["change_at"], 0, steps - 1)
+    return dict(
+        plant=build(config, "plant"), learner=build(config, "learner"),
+        designer=build(config, "designer"), solver=build(config, "solver"), steps=p["steps"],
+        control=p["control"], x0=p["x0"],
+        fallback=p["fallback"], unexplored=p["unexplored"], setpoint=p["setpoint"],
+        bands=p["bands"], measurement_noise=p["measurement_noise"],
+        process_noise=p["process_noise"], seed=seed, on_invalid=p["on_invalid"],
+        reference=p["reference"], tracking=p["tracking"], change_at=p["change_at"])
+
+
+def _check_closed_loop(config: Mapping[str, Any], seeds: Sequence[int]) -> None:
+    """What :func:`efuzzy.simulate` checks before its first step
+    (:func:`efuzzy.simulation.prepare_simulation`), with the smallest seed ``seeds[0]``."""
+    prepare_simulation(**_simulation_arguments(config, seeds[0])).loop.online.close()
 
 
 @experiment(
@@ -112,16 +102,7 @@ def closed_loop(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
     (:func:`efuzzy.simulate`).
     """
     p = config["params"]
-    res = simulate(
-        build(config, "plant"), build(config, "learner"), build(config, "designer"),
-        build(config, "solver"), steps=p["steps"],
-        control=None if p["control"] is None else tuple(p["control"]), x0=p["x0"],
-        fallback=p["fallback"], unexplored=p["unexplored"], setpoint=p["setpoint"],
-        bands=p["bands"],
-        measurement_noise=p["measurement_noise"], process_noise=p["process_noise"], seed=seed,
-        on_invalid=p["on_invalid"], reference=p["reference"], tracking=p["tracking"],
-        change_at=p["change_at"],
-    )
+    res = simulate(**_simulation_arguments(config, seed))
     out: dict[str, Any] = dict(res.metrics)
     if p["history"]:
         out["trajectory"] = res.trajectory
