@@ -39,6 +39,11 @@ Sections:
     Default design time against active rules and state dimension (table and the PNG).
 ``breakdown``
     Where the time goes in one design (stage by stage) and in one loop step.
+``latency``
+    The online step (learn + design + control + predict) of :class:`efuzzy.OnlineController`
+    at exactly 1, 2, 4 and 8 active rules, every step redesigning all of them: p50, p99 and
+    max of ``OnlineController.step_time``, against the learner-only step (``control=False``)
+    on the same measurements (:func:`latency_case` says how the rule count is fixed).
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ import argparse
 import copy
 import dataclasses
 import inspect
+import itertools
 import sys
 import time
 from collections import defaultdict
@@ -82,7 +88,7 @@ from .harness import (
 #: The cvxpy DPP compilation is not attempted above this many LMI blocks: it grows steeply
 #: with the block count (``docs/performance.md``).
 DPP_MAX_BLOCKS = 500
-SECTIONS = ("design", "loop", "levers", "learner", "growth", "breakdown")
+SECTIONS = ("design", "loop", "levers", "learner", "growth", "breakdown", "latency")
 BANDS = [0.0256, 0.0077]
 REBUILD = "cvxpy rebuild"
 
@@ -696,11 +702,157 @@ def breakdown_markdown(res: dict[str, Any]) -> str:
     return text
 
 
+# ------------------------------------------------------------------ latency
+#: Active rule counts of the latency section.
+LATENCY_RULES = (1, 2, 4, 8)
+#: The latency section's plant, ``x(k+1) = A x(k) + B u(k) + w(k)``: three states, one input,
+#: one unstable mode (eigenvalues 1.1, 0.9, 0.8), ``w`` Gaussian with std LATENCY_NOISE.
+LATENCY_A = np.array([[1.1, 0.2, 0.0], [0.0, 0.9, 0.2], [0.0, 0.0, 0.8]])
+LATENCY_B = np.array([[0.0], [0.0], [1.0]])
+LATENCY_NOISE = 0.001
+LATENCY_RHO = 0.2
+#: Consecutive steps of one controller in the latency section's interleaving.
+LATENCY_BLOCK = 50
+
+
+def latency_learner(c: int, seed: int = 0):
+    """An ``ss-fbem`` learner (rho = 0.2, raw coordinates, known B, RLS on every active rule)
+    holding exactly ``c`` rules, one at each of ``c`` corners of the cube ``[-0.6 rho,
+    0.6 rho]^3`` (the corners differing in the first ``log2 c`` axes), each learnt from 30
+    transitions of the plant within ``0.08 rho`` of its corner (per axis). Two corners differ
+    by ``1.2 rho`` on some axis, so a sample near one lies in no other rule's expansion region,
+    eq. (exp): each corner makes its own rule."""
+    rng = np.random.default_rng([seed, c])
+    learner = efuzzy.make("learner", "ss-fbem", rho=LATENCY_RHO, input_matrix=LATENCY_B,
+                          rls_update="active")
+    j = int(round(np.log2(c)))
+    for signs in itertools.product((-1.0, 1.0), repeat=j):
+        corner = np.full(3, -0.6 * LATENCY_RHO)
+        corner[:j] *= -np.asarray(signs)
+        for _ in range(30):
+            x = corner + rng.uniform(-0.08, 0.08, 3) * LATENCY_RHO
+            u = rng.standard_normal(1)
+            learner.learn_one(x, u, LATENCY_A @ x + LATENCY_B @ u)
+    if learner.n_rules != c:
+        raise RuntimeError(f"latency learner: {learner.n_rules} rules, expected {c}")
+    return learner
+
+
+def latency_case(c: int, steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The measurements ``y(0..steps-1)`` and inputs of the closed loop with ``c`` active
+    rules.
+
+    The loop (the plant above, from ``x(0) = 0``, :class:`efuzzy.OnlineController` with
+    :func:`latency_learner` and ``fuzzy-lyapunov``, the defaults otherwise) is run once,
+    untimed, and its measurements recorded; the timed controllers replay them (the online one
+    then commands the same inputs, checked). Every
+    measurement stays in ``[-0.25 rho, 0.25 rho]^3``, which lies in the expansion region of
+    every corner's rule however their supports stretch toward it (each stays narrower than
+    rho): all ``c`` rules are active at every step and no rule is created. RLS updates every
+    active rule at every step, so every controlled step redesigns all ``c`` rules. The counts
+    are checked from the log (``rules`` and ``active`` columns).
+    """
+    rng = np.random.default_rng([seed, c, 1])
+    ctl = efuzzy.OnlineController(latency_learner(c, seed), "fuzzy-lyapunov")
+    x, ys, us_ = np.zeros(3), [], []
+    for _ in range(steps):
+        ys.append(x)
+        us_.append(ctl.step(x))
+        x = LATENCY_A @ x + LATENCY_B @ us_[-1] + LATENCY_NOISE * rng.standard_normal(3)
+    ys = np.array(ys)
+    if np.abs(ys).max() > 0.25 * LATENCY_RHO:
+        raise RuntimeError(f"latency case c={c}: the state left the box ({np.abs(ys).max()})")
+    check_rule_counts(ctl.log, c)
+    return ys, np.array(us_)
+
+
+def check_rule_counts(log, c: int) -> None:
+    """Every step of ``log`` had ``c`` rules, all active."""
+    if not ((log["rules"] == c).all() and (log["active"] == c).all()):
+        raise RuntimeError(f"latency case c={c}: rules {sorted(set(log['rules']))}, active "
+                           f"{sorted(set(log['active']))}")
+
+
+def latency_block(ctl: Any, ys: np.ndarray, control: bool) -> list[float]:
+    """``step_time`` of each of the steps ``ys`` of ``ctl``."""
+    times = []
+    for y in ys:
+        ctl.step(y, control)
+        times.append(ctl.step_time)
+    return times
+
+
+def run_latency(quick: bool) -> dict[str, Any]:
+    """``step_time`` of every step of the online and the learner-only controller at each rule
+    count, after untimed warm-up steps; the controllers take turns in blocks of
+    :data:`LATENCY_BLOCK` steps (a controller in a real loop steps alone: a turn per step
+    would start every step with another controller's data in the caches)."""
+    warm, steps = (20, 150) if quick else (50, 2000)
+    methods: dict[Any, list] = {}
+    controllers, inputs = {}, {}
+    for c in LATENCY_RULES:
+        ys, inputs[c] = latency_case(c, warm + steps)
+        for mode in ("online", "learner only"):
+            ctl = efuzzy.OnlineController(latency_learner(c), "fuzzy-lyapunov")
+            control = mode == "online"
+            for y in ys[:warm]:
+                ctl.step(y, control)
+            methods[(mode, c)] = [
+                lambda ctl=ctl, block=ys[lo:lo + LATENCY_BLOCK], on=control: latency_block(
+                    ctl, block, on) for lo in range(warm, warm + steps, LATENCY_BLOCK)]
+            controllers[(mode, c)] = ctl
+    timings = interleaved(methods, warmup=False)
+    out: dict[str, Any] = {"steps": steps, "warm": warm, "rows": []}
+    for c in LATENCY_RULES:
+        online, learn = controllers[("online", c)], controllers[("learner only", c)]
+        check_rule_counts(online.log, c)
+        check_rule_counts(learn.log, c)
+        if not np.array_equal(online.log[["u1"]].to_numpy(), inputs[c]):
+            raise RuntimeError(f"latency case c={c}: the replay commanded other inputs")
+        timed_log = online.log.iloc[warm:]
+        status = timed_log["design"].value_counts().to_dict()
+        t_on = np.concatenate(timings[("online", c)].results)
+        t_lo = np.concatenate(timings[("learner only", c)].results)
+        out["rows"].append({
+            "c": c, "online": t_on, "learner": t_lo, "status": status,
+            "solve": timed_log["solve_time"].to_numpy(),
+        })
+        log(f"latency c={c}: online p50 {ms(np.median(t_on))} ms, learner only "
+            f"{us(np.median(t_lo))} us")
+    return out
+
+
+def latency_markdown(res: dict[str, Any]) -> str:
+    def q(t, p):
+        return float(np.percentile(t, p))
+
+    body = []
+    for r in res["rows"]:
+        on, lo = r["online"], r["learner"]
+        st = r["status"]
+        certified = st.get("certified", 0) + st.get("relaxed", 0)
+        designs = certified + st.get("failed", 0)
+        body.append([
+            r["c"], ms(q(on, 50)), ms(q(on, 99)), ms(on.max()), ms(q(r["solve"], 50)),
+            us(q(lo, 50)), us(q(lo, 99)),
+            us(lo.max()), f"{q(on, 50) / q(lo, 50):.0f}x", f"{q(on, 99) / q(lo, 99):.0f}x",
+            f"{designs} ({certified})",
+        ])
+    return (f"{res['steps']} timed steps per rule count after {res['warm']} untimed ones, in "
+            f"turns of {LATENCY_BLOCK} steps, "
+            "every step redesigning all active rules (fuzzy-lyapunov, zeta = 1.5, "
+            "clarabel-direct, 3 states, 1 input).\n\n" + markdown_table(
+                ["active rules", "online p50 ms", "p99 ms", "max ms", "solver p50 ms",
+                 "learner only p50 us",
+                 "p99 us", "max us", "p50 ratio", "p99 ratio", "designs (certified)"], body))
+
+
 # ------------------------------------------------------------------ main
 WRITERS = {"design": ("Design path", design_markdown), "loop": ("Closed loop", loop_markdown),
            "levers": ("Levers on Table 2 and the switch-on sweep", levers_markdown),
            "learner": ("Learner", learner_markdown), "growth": ("Growth", growth_markdown),
-           "breakdown": ("Where the time goes", breakdown_markdown)}
+           "breakdown": ("Where the time goes", breakdown_markdown),
+           "latency": ("Online step latency", latency_markdown)}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -721,7 +873,8 @@ def main(argv: list[str] | None = None) -> None:
     studies = tuple(args.studies.split(","))
     runners = {"design": run_design, "loop": run_loop,
                "levers": lambda quick: run_levers(quick, studies),
-               "learner": run_learner, "growth": run_growth, "breakdown": run_breakdown}
+               "learner": run_learner, "growth": run_growth, "breakdown": run_breakdown,
+               "latency": run_latency}
     t0 = time.perf_counter()
     with one_thread():
         res = {s: runners[s](args.quick) for s in sections}
