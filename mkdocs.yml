@@ -45,6 +45,7 @@ nav:
   - Tutorials:
       - Add a plant in 20 lines: tutorials/add-a-plant.md
       - Add a designer: tutorials/add-a-designer.md
+      - Drive the controller from your own loop: tutorials/online-gymnasium.md
   - Plants: notes/plants.md
   - Learners: learners.md
   - API reference:

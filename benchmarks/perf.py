@@ -712,7 +712,7 @@ LATENCY_B = np.array([[0.0], [0.0], [1.0]])
 LATENCY_NOISE = 0.001
 LATENCY_RHO = 0.2
 #: Consecutive steps of one controller in the latency section's interleaving.
-LATENCY_BLOCK = 50
+LATENCY_BLOCK = 10
 
 
 def latency_learner(c: int, seed: int = 0):
