@@ -93,7 +93,7 @@ def campaign(examples: int, max_runs: int, max_steps: int) -> dict[str, Any]:
     def studies(draw):
         data = pickle.loads(pickle.dumps(draw(st.sampled_from(valid))))
         for _ in range(draw(st.sampled_from([0, 1, 1, 2, 3]))):
-            fuzz._mutate(draw, data)
+            fuzz.mutate(draw, data)
         return data
 
     @settings(max_examples=examples, deadline=None, derandomize=True, database=None,

@@ -164,6 +164,20 @@ def rule_evolution(histories: Mapping[str, pd.DataFrame], title: str = "Rule-bas
     return fig
 
 
+def _state_and_input_panels(axes: Sequence[Axes], part: pd.DataFrame, cols: list[str],
+                            bands: Sequence[float] | None) -> None:
+    """One panel per state column and one for ``u1`` against k, with the settling bands
+    dashed at ``+-band`` on the state panels."""
+    names = [f"$x_{{{c[1:]}}}(k)$" for c in cols] + ["$u(k)$"]
+    for i, (ax, col, name) in enumerate(zip(axes, cols + ["u1"], names, strict=True)):
+        ax.plot(part["k"], part[col], ".-", color=DATA_COLOR, ms=3, lw=0.9)
+        if bands is not None and i < len(cols):
+            for sign in (-1, 1):
+                ax.axhline(sign * bands[i], color=GRANULE_COLOR, ls="--", lw=0.8,
+                           label="2 % band" if sign > 0 and i == 0 else None)
+        ax.set_ylabel(name)
+
+
 def control_states(trajectory: pd.DataFrame, control: tuple[int, int],
                    bands: Sequence[float] | None = None, margin: int = 30,
                    title: str = "States around the control window") -> Figure:
@@ -181,17 +195,10 @@ def control_states(trajectory: pd.DataFrame, control: tuple[int, int],
     part = trajectory[(trajectory["k"] >= k_on - margin) & (trajectory["k"] < k_off + margin)]
     fig, axes = figure(len(cols) + 1, 1, width=7.0, height=1.9 * (len(cols) + 1), sharex=True)
     with rc_context(STYLE):
-        names = [f"$x_{{{c[1:]}}}(k)$" for c in cols] + ["$u(k)$"]
-        for i, (ax, col, name) in enumerate(zip(axes[:, 0], cols + ["u1"], names,
-                                                strict=True)):
+        for i, ax in enumerate(axes[:, 0]):
             ax.axvspan(k_on, k_off, color="tab:blue", alpha=0.08, lw=0,
                        label="control on" if i == 0 else None)
-            ax.plot(part["k"], part[col], ".-", color=DATA_COLOR, ms=3, lw=0.9)
-            if bands is not None and i < len(cols):
-                for sign in (-1, 1):
-                    ax.axhline(sign * bands[i], color=GRANULE_COLOR, ls="--", lw=0.8,
-                               label="2 % band" if sign > 0 and i == 0 else None)
-            ax.set_ylabel(name)
+        _state_and_input_panels(axes[:, 0], part, cols, bands)
         axes[0, 0].legend(loc="upper right", ncols=2)
         axes[-1, 0].set_xlabel("time step $k$")
         fig.suptitle(title)
@@ -221,15 +228,7 @@ def fault_response(trajectory: pd.DataFrame, control: tuple[int, int],
     rows = len(cols) + 3
     fig, axes = figure(rows, 1, width=7.0, height=1.6 * rows, sharex=True)
     with rc_context(STYLE):
-        names = [f"$x_{{{c[1:]}}}(k)$" for c in cols] + ["$u(k)$"]
-        for i, (ax, col, name) in enumerate(zip(axes[: len(cols) + 1, 0], cols + ["u1"], names,
-                                                strict=True)):
-            ax.plot(part["k"], part[col], ".-", color=DATA_COLOR, ms=3, lw=0.9)
-            if bands is not None and i < len(cols):
-                for sign in (-1, 1):
-                    ax.axhline(sign * bands[i], color=GRANULE_COLOR, ls="--", lw=0.8,
-                               label="2 % band" if sign > 0 and i == 0 else None)
-            ax.set_ylabel(name)
+        _state_and_input_panels(axes[: len(cols) + 1, 0], part, cols, bands)
         hits = part[part["detections"] > 0]
         ax = axes[-2, 0]
         ax.vlines(hits["k"], 0, hits["detections"], color="tab:red", lw=1.5)

@@ -100,7 +100,7 @@ def _paths(obj, prefix=()):
             yield from _paths(v, (*prefix, i))
 
 
-def _mutate(draw, data):
+def mutate(draw, data):
     """Replace, delete or add one entry somewhere in ``data`` (a deep copy)."""
     paths = [p for p, _ in _paths(data) if p]
     path = draw(st.sampled_from(paths))
@@ -123,7 +123,7 @@ def study_dicts(draw):
     """A valid study with 0-3 random mutations (a third of them stay valid)."""
     data = pickle.loads(pickle.dumps(draw(st.sampled_from(VALID_STUDIES))))
     for _ in range(draw(st.sampled_from([0, 0, 1, 1, 2, 3]))):
-        _mutate(draw, data)
+        mutate(draw, data)
     return data
 
 
