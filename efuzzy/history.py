@@ -143,8 +143,8 @@ class History:
     ----------
     n, m : numbers of states and inputs.
     reference : whether rows carry the reference ``r(k)`` (columns ``r1..rn``).
-    target : a ``.parquet`` or ``.csv`` file to stream the rows to (replaced if it exists),
-        or None.
+    target : a ``.parquet`` or ``.csv`` file to stream the rows to, or None. An existing
+        file is replaced when the first chunk is written (or at :meth:`close`), not before.
     keep : keep the rows in memory too (:meth:`frame`).
     chunk_rows : rows per chunk: rows are turned into a typed table (and written to
         ``target``) ``chunk_rows`` at a time.
@@ -162,8 +162,6 @@ class History:
         self._chunks: list[pd.DataFrame] = []
         self._writer: Any = None
         self._closed = False
-        if self.target is not None:
-            self.target.unlink(missing_ok=True)  # a fresh file, never appended to an old one
 
     @property
     def columns(self) -> list[str]:
@@ -195,7 +193,8 @@ class History:
         if self.target is None:
             return
         if self.target.suffix == ".csv":
-            frame.to_csv(self.target, mode="a", header=self._writer is None, index=False)
+            first = self._writer is None  # the first chunk replaces an old file
+            frame.to_csv(self.target, mode="w" if first else "a", header=first, index=False)
             self._writer = True
         else:
             import pyarrow as pa

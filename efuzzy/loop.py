@@ -201,14 +201,18 @@ class ClosedLoop:
         return y
 
     def step(self) -> dict[str, Any]:
-        """Advance one step; return the step's record (state, input, design, estimate)."""
+        """Advance one step; return the step's record (state, input, design, estimate).
+
+        If the plant's update raises (or diverges), the step's row leaves the log and the loop
+        stays at step ``k``; the learner keeps what it learnt from the step's measurement.
+        """
         k, x, online = self.k, self.x, self.online
         control = online.controller is not None and self.in_window(k)
         u = online.step(self._measure(), control, state=x)
         record = online.last
         try:
             x_next = plant_output(self.plant, "step", k, self.plant.step(k, x, u))
-        except DivergenceError:  # the plant ends the run itself (e.g. an episode end)
+        except Exception:  # the plant ends the run itself (an episode end) or fails
             online.retract()
             raise
         if not largest_magnitude(x_next) < DIVERGENCE_BOUND:  # also for NaN

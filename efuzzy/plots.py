@@ -32,6 +32,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 from matplotlib.ticker import MaxNLocator
 
+from .errors import ValidationError
+
 __all__ = ["STYLE", "figure", "save", "state_columns", "phase_portrait", "granule_partition",
            "rule_evolution", "control_states", "control_phase", "fault_response",
            "metric_lines"]
@@ -216,7 +218,8 @@ def fault_response(trajectory: pd.DataFrame, control: tuple[int, int],
         ``detections`` (see :class:`efuzzy.simulation.SimulationResult`).
     control : ``(k_on, k_off)``; the window is shaded.
     bands : settling band per state (default: 2 % of the largest ``|x_j|`` before ``k_on``,
-        the paper's rule), drawn as dashed lines at ``+-band``.
+        the paper's rule for a run regulated to the origin), drawn as dashed lines at
+        ``+-band``.
     change_at : step at which the plant changes, drawn as a vertical line.
     """
     k_on, k_off = control
@@ -225,6 +228,10 @@ def fault_response(trajectory: pd.DataFrame, control: tuple[int, int],
         before = trajectory[trajectory["k"] < k_on]
         bands = [0.02 * float(before[c].abs().max()) for c in cols] if len(before) else None
     part = trajectory[(trajectory["k"] >= k_on - margin) & (trajectory["k"] < k_off + margin)]
+    if part.empty:
+        raise ValidationError(
+            f"the trajectory has no step in [k_on - margin, k_off + margin) = "
+            f"[{k_on - margin}, {k_off + margin}): nothing to draw")
     rows = len(cols) + 3
     fig, axes = figure(rows, 1, width=7.0, height=1.6 * rows, sharex=True)
     with rc_context(STYLE):

@@ -120,15 +120,18 @@ def _metrics(
     return out
 
 
-def _change_metrics(traj: pd.DataFrame, settled: int | None, k_on: int,
+def _change_metrics(traj: pd.DataFrame, settled: int | None, window: tuple[int, int],
                     change_at: int) -> dict[str, Any]:
     """``recovery_steps``, ``detection_delay`` and ``detections_before_change`` of a run whose
-    plant changes at ``change_at`` (see :func:`simulate`)."""
+    plant changes at ``change_at`` (see :func:`simulate`); a change at or after ``k_off``
+    has no recovery under control (None)."""
     k = traj["k"].to_numpy()
     hits = traj["detections"].to_numpy()
     after = k[(hits > 0) & (k >= change_at)]
+    k_on, k_off = window
+    recovered = settled is not None and change_at < k_off
     return {
-        "recovery_steps": None if settled is None else max(0, k_on + settled - change_at),
+        "recovery_steps": max(0, k_on + settled - change_at) if recovered else None,
         "detection_delay": int(after[0] - change_at) if after.size else None,
         "detections_before_change": int(hits[k < change_at].sum()),
     }
@@ -142,15 +145,19 @@ class Simulation:
     loop: ClosedLoop
     record: History = field(repr=False)
     steps: int
-    window: tuple[int, int]
     bands: np.ndarray | None
     change_at: int | None
     history_path: os.PathLike | None
 
     def run(self) -> SimulationResult:
         """Step the loop ``steps`` times (or until the plant diverges) and measure the run;
-        see :func:`simulate`."""
-        loop, online, record, window = self.loop, self.loop.online, self.record, self.window
+        see :func:`simulate`. A Simulation runs once."""
+        loop, online, record = self.loop, self.loop.online, self.record
+        if loop.k:
+            raise ValidationError(
+                f"this Simulation has already run ({loop.k} steps): a Simulation runs once; "
+                "call prepare_simulation again for another run")
+        window = (loop.k_on, loop.k_off)
         n, m = loop.plant.n_states, loop.plant.n_inputs
         diverged_at = None
         try:
@@ -174,7 +181,7 @@ class Simulation:
             if loop.reference is not None:
                 metrics.update(tracking_error=float("nan"), tracking_error_max=float("nan"))
         if self.change_at is not None:
-            metrics.update(_change_metrics(traj, metrics.get("settling_steps"), window[0],
+            metrics.update(_change_metrics(traj, metrics.get("settling_steps"), window,
                                            self.change_at))
         return SimulationResult(traj, metrics, loop, self.history_path)
 
@@ -235,7 +242,7 @@ def prepare_simulation(
     loop = ClosedLoop(plant, online, control=window, x0=x0,
                       measurement_noise=measurement_noise, process_noise=process_noise,
                       seed=seed)
-    return Simulation(loop, record, steps, window, bands, change_at, path or None)
+    return Simulation(loop, record, steps, bands, change_at, path or None)
 
 
 def simulate(
@@ -303,7 +310,8 @@ def simulate(
         scenario; None: it does not). It adds three metrics counted from that step:
         ``recovery_steps`` (steps from ``change_at`` until the state re-enters and holds the
         band to ``k_off``, i.e. ``k_on + settling_steps - change_at``, 0 if it never left
-        it; None if it does not hold it at ``k_off - 1``), ``detection_delay`` (the first
+        it; None if it does not hold it at ``k_off - 1`` or the change comes at or after
+        ``k_off``), ``detection_delay`` (the first
         change detection at or after ``change_at``, minus ``change_at``; None without one)
         and ``detections_before_change`` (detections before the change: false alarms).
 

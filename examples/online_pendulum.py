@@ -20,6 +20,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import efuzzy
 from efuzzy.metrics import settling_steps
@@ -60,21 +61,22 @@ def run(steps: int = 700, learn_steps: int = 500, deadline: float | None = 0.02,
     ctl = make_controller(env, deadline)
     latency, overruns = [], 0
     tick = start_time = time.perf_counter()
-    for k in range(steps):
-        x = observation_to_state(obs)
-        u = ctl.step(x, control=k >= learn_steps)  # learn, then design and control
-        obs, _, terminated, truncated, _ = env.step(u.astype(np.float32))
-        latency.append(ctl.step_time)
-        if realtime:  # sleep to the next tick; a step that took longer overruns the period
-            tick += period
-            slack = tick - time.perf_counter()
-            if slack > 0:
-                time.sleep(slack)
-            else:
-                overruns += 1
-                tick = time.perf_counter()
-        if terminated or truncated:
-            break
+    with threadpool_limits(1):  # small dense solves: one BLAS thread is the fast setting
+        for k in range(steps):
+            x = observation_to_state(obs)
+            u = ctl.step(x, control=k >= learn_steps)  # learn, then design and control
+            obs, _, terminated, truncated, _ = env.step(u.astype(np.float32))
+            latency.append(ctl.step_time)
+            if realtime:  # sleep to the next tick; a step that took longer overruns the period
+                tick += period
+                slack = tick - time.perf_counter()
+                if slack > 0:
+                    time.sleep(slack)
+                else:
+                    overruns += 1
+                    tick = time.perf_counter()
+            if terminated or truncated:
+                break
     elapsed = time.perf_counter() - start_time
     env.close()
     log = ctl.log

@@ -193,6 +193,9 @@ def test_the_change_metrics_count_from_the_change(gain_fault):
                             control=(500, 600), change_at=550).metrics
     assert quiet["recovery_steps"] == 0  # settled before the "change" and never left the band
     assert quiet["detection_delay"] is None and quiet["detections_before_change"] == 0
+    late = efuzzy.simulate("henon", SSFBeM(rho=0.3, rls_update="active"), "lqr", steps=620,
+                           control=(500, 600), change_at=600).metrics
+    assert late["settling_steps"] is not None and late["recovery_steps"] is None
 
 
 @pytest.mark.parametrize("change_at", [-1, 700, 2.5])

@@ -1,11 +1,14 @@
 import control
 import numpy as np
+import pandas as pd
 import pytest
 
 import efuzzy
 from efuzzy.errors import ValidationError
+from efuzzy.loop import ClosedLoop
 from efuzzy.plant import Plant
 from efuzzy.plants import Henon
+from efuzzy.simulation import prepare_simulation
 from efuzzy.types import RuleBase
 
 from _designers import PerRuleLQR
@@ -117,3 +120,41 @@ def test_divergence_before_the_window_is_measured_not_raised():
     assert m["diverged_at"] is not None and m["diverged_at"] < 500
     assert m["settling_steps"] is None and m["energy"] == float("inf")
     assert len(res.trajectory) == m["diverged_at"]
+
+
+def test_prepared_simulation_runs_once_and_matches_simulate():
+    sim = prepare_simulation(
+        "henon", efuzzy.make("learner", "ss-fbem", rho=0.3), PerRuleLQR(), steps=520,
+        control=(500, 520), bands=BANDS)
+    first = sim.run()
+    again = run(steps=520, control=(500, 520))
+    assert first.trajectory.equals(again.trajectory)
+    with pytest.raises(ValidationError, match="runs once"):
+        sim.run()
+
+
+def test_a_bad_argument_leaves_an_existing_history_file_in_place(tmp_path):
+    old = tmp_path / "run.csv"
+    old.write_text("k,x1\n0,1.0\n")
+    with pytest.raises(ValidationError, match="x0"):
+        efuzzy.simulate("henon", "ss-fbem", x0=[1.0, 2.0, 3.0], history=old)
+    assert old.read_text() == "k,x1\n0,1.0\n"
+    res = run(steps=30, control=None, history=old)
+    assert len(res.trajectory) == 30 and len(pd.read_csv(old)) == 30
+
+
+class _FailingPlant(Henon):
+    def step(self, k, x, u):
+        if k == 5:
+            raise RuntimeError("actuator bus down")
+        return super().step(k, x, u)
+
+
+def test_a_failing_plant_update_leaves_the_loop_and_its_log_at_the_step():
+    loop = ClosedLoop(_FailingPlant(), efuzzy.make("learner", "ss-fbem", rho=0.3),
+                             control=None)
+    for _ in range(5):
+        loop.step()
+    with pytest.raises(RuntimeError, match="actuator bus down"):
+        loop.step()
+    assert loop.k == 5 and len(loop.log) == 5 and list(loop.log["k"]) == list(range(5))

@@ -49,7 +49,7 @@ def prediction(config: Mapping[str, Any], seed: int) -> dict[str, Any]:
     params = config["params"]
     result = predict_stream(build(config, "plant"), build(config, "learner"), params["steps"],
                             history=bool(params["history"]),
-                            on_invalid=params.get("on_invalid", "raise"))
+                            on_invalid=params["on_invalid"])
     out: dict[str, Any] = dict(result.metrics)
     if params["history"]:
         out["trajectory"] = result.trajectory
