@@ -162,7 +162,7 @@ def gain_fault():
                            steps=700, control=(500, 700), change_at=560)
 
 
-def test_after_a_detection_only_the_reopened_rules_learn_their_input_matrix(gain_fault):
+def test_after_a_detection_the_reopened_rules_learn_their_input_matrix(gain_fault):
     traj, learner = gain_fault.trajectory, gain_fault.loop.learner
     fired = {int(r) for s in traj["detection_rules"] if s for r in s.split()}
     B = learner.rule_base().B
@@ -172,6 +172,31 @@ def test_after_a_detection_only_the_reopened_rules_learn_their_input_matrix(gain
     assert np.all(np.abs(B[sorted(fired), 0, 0] - 0.6) < 0.25)
     # ... and the rest of the rule base, far from the fault's data, holds the known B exactly
     assert len(learnt) <= learner.n_rules // 2
+
+
+def test_when_b_becomes_a_parameter_the_untested_rules_can_learn_it_too():
+    """At the first detection B^i becomes a parameter: the rules that fired re-open, and so
+    do the rules still warming up (never tested, so nothing vouches for their B^i); the
+    tested rules away from the sample keep the known B (a zero input block of P)."""
+    plant = efuzzy.make("plant", "henon-tv", **GAIN_FAULT)
+    learner = SSFBeM(rho=0.3, rls_update="active")
+    ctl = efuzzy.OnlineController(learner, "fuzzy-lyapunov", n_states=2, n_inputs=1)
+    warmup = ResidualCUSUM().warmup
+    x = plant.x0
+    for k in range(700):
+        revision = learner.rule_base().revision.copy()
+        u = ctl.step(x, control=k >= 500)
+        if learner.n_rules and learner.covariances().shape[1] > 3:  # phi = [1, x, u]: B learnt
+            break
+        x = plant.step(k, x, u)
+    else:
+        pytest.fail("no detection opened the input matrix")
+    fired = {event.rule for event in learner.changes}
+    opened = learner.covariances()[: len(revision), 3, 3] > 0
+    tested = revision - 1 >= warmup  # a rule's first sample creates it and is not tested
+    assert fired and all(opened[sorted(fired)])
+    assert np.all(opened[~tested]) and (~tested).any()
+    assert not opened[tested].all()
 
 
 def test_detections_are_trajectory_events_and_metrics(gain_fault):

@@ -206,8 +206,8 @@ class SSFBeM(Learner):
         """
         if self.rls_prior != "local":
             return
-        scale = 1.0 if self.bounds is None else float(np.min(self.bounds[:, 1]
-                                                               - self.bounds[:, 0]))
+        scale = (float(np.min(self.bounds[:, 1] - self.bounds[:, 0]))
+                 if self.coordinates == "minmax" else 1.0)
         floor = math.sqrt(self.rls_covariance / np.finfo(float).max) / scale
         h = self.rho * scale
         if not (h > 0.0 and math.isfinite(self.rls_covariance / h / h)):
@@ -416,20 +416,24 @@ class SSFBeM(Learner):
             else:  # take: the same rows as fancy indexing, at a third of its cost
                 theta, P = self._theta.take(idx, 0), self._P.take(idx, 0)
                 trace0 = self._trace0.take(idx)
-        outcome, widen = None, False
+        outcome, widen, pred = None, False, None
         if active and self._detector is not None:
             rules = idx if shared or self.rls_update == "active" else np.array([winner])
-            outcome = self._detector.test(rules, (target - phi @ theta) / self._scale,
-                                          self._ref_count, self._ref_sumsq, self._change_stat)
+            pred = phi @ theta
+            residual = target - pred
+            if self.coordinates == "minmax":
+                residual /= self._scale
+            outcome = self._detector.test(rules, residual, self._ref_count, self._ref_sumsq,
+                                          self._change_stat)
             if outcome.any:  # re-open every rule learning from this sample
                 # B can only have shown a change in data where the input acts
                 widen = (self.input_model == "adaptive" and not self._learn_input
                          and bool(np.any(u != 0.0)))
                 if widen:  # from now on B^i is a parameter, starting at the known B
                     theta, P = _with_input_block(theta, P, self._B)
-                    phi, target = np.concatenate((_ONE, x, u)), x_next
+                    phi, target, pred = np.concatenate((_ONE, x, u)), x_next, None
                 P = P + self._prior(x, u, P.shape[-1])
-        theta, P = self._rls(theta, P, trace0, phi, target, w, shared)
+        theta, P = self._rls(theta, P, trace0, phi, target, w, shared, pred)
         if not math.isfinite(np.add.reduce(theta, None) + np.add.reduce(P, None)):
             if before is not None:
                 self.__dict__.clear()
@@ -440,7 +444,12 @@ class SSFBeM(Learner):
             )
         if widen:
             self._theta, self._P = _with_input_block(self._theta, self._P, self._B)
+            p = self._p
             self._p, self._learn_input = self._theta.shape[1], True
+            # a rule still warming up has not been tested: its B^i cannot be vouched for
+            untested = np.flatnonzero(self._ref_count[: self._c] < self._detector.warmup)
+            u_block = np.arange(p, self._p)
+            self._P[untested[:, None], u_block, u_block] += self.rls_covariance
         if active:
             lower, upper = self._lower[winner], self._upper[winner]
             np.minimum(lower, z, out=lower)
@@ -511,7 +520,7 @@ class SSFBeM(Learner):
 
     def _rls(
         self, theta: np.ndarray, P: np.ndarray, trace0: np.ndarray, phi: np.ndarray,
-        target: np.ndarray, w: np.ndarray, shared: bool,
+        target: np.ndarray, w: np.ndarray, shared: bool, pred: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One recursive least-squares step on ``r`` rules; returns new arrays, stores nothing.
 
@@ -526,10 +535,12 @@ class SSFBeM(Learner):
         ``r = d - h^T P h`` -- a congruence plus a positive semidefinite term, so ``P`` stays
         symmetric positive definite in floating point. It is evaluated as two rank-one
         corrections, ``GP = P - g (P h)^T`` then ``GP - (GP h - r g) g^T``, and symmetrised.
-        ``P`` is divided by ``lam`` only while its trace stays within ``trace0``.
+        ``P`` is divided by ``lam`` only while its trace stays within ``trace0``. ``pred``
+        is ``phi @ theta`` when the caller has it already.
         """
         lam = self.forgetting
-        pred = phi @ theta  # (r, n) local estimates theta_i^T phi
+        if pred is None:
+            pred = phi @ theta  # (r, n) local estimates theta_i^T phi
         Pphi = P @ phi  # (r, p)
         quad = Pphi @ phi  # (r,) phi^T P phi
         if shared:
