@@ -137,7 +137,7 @@ def test_an_open_loop_jump_is_detected_and_reopens_the_models():
     assert first is not None and 1500 <= first <= 1505, first
 
 
-def test_the_defaults_are_todays_learner_bit_for_bit_on_a_stationary_loop():
+def test_the_defaults_are_the_learner_without_detection_bit_for_bit_on_a_stationary_loop():
     runs = [efuzzy.simulate("henon", SSFBeM(rho=0.3, rls_update="active", **params), "lqr",
                             steps=600, control=(500, 600))
             for params in ({}, {"input_model": "known", "change_detection": "off"})]
