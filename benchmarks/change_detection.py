@@ -87,8 +87,8 @@ def stationary(detector: str, x: np.ndarray, rls_update: str, rho: float) -> int
     return model.n_changes
 
 
-def closed_loop_alarms(detector: str, seeds: int = 6) -> dict[str, tuple[int, int]]:
-    """(detections, runs with a detection) on the stationary closed-loop rows."""
+def closed_loop_alarms(detector: str, seeds: int = 6) -> dict[str, tuple[int, int, int]]:
+    """(detections, runs with a detection, runs) on the stationary closed-loop rows."""
     cases = {
         "lozi (4 designers)": [dict(plant="lozi", setpoint=[0.45454545, 0.22727273],
                                     designer=d) for d in DESIGNERS],
@@ -106,7 +106,7 @@ def closed_loop_alarms(detector: str, seeds: int = 6) -> dict[str, tuple[int, in
             res = efuzzy.simulate(run.pop("plant"), learner(detector), run.pop("designer"),
                                   "clarabel-direct", steps=600, control=(500, 600), **run)
             counts.append(res.metrics["detections"])
-        out[name] = (int(sum(counts)), int(np.count_nonzero(counts)))
+        out[name] = (int(sum(counts)), int(np.count_nonzero(counts)), len(counts))
     return out
 
 
@@ -208,7 +208,8 @@ def main(argv: list[str] | None = None) -> None:
                           for c in args.configs]
                 counts += [stationary(d, lozi, upd, 0.3) for upd in ("winner", "active")]
                 loops = closed_loop_alarms(d, seeds)
-                rows.append([d, *counts, *(f"{n} ({r} runs)" for n, r in loops.values())])
+                rows.append([d, *counts, *(f"{n} (in {r} of {total} runs)"
+                                            for n, r, total in loops.values())])
             emit(f"False alarms (detections on stationary data; open loop {args.steps:,} "
                  "steps):\n\n" + markdown_table(
                      ["detector", *(f"henon {c}" for c in args.configs), "lozi winner:0.3",
