@@ -105,7 +105,7 @@ def test_experiment_returns_metrics_and_artifacts_only_when_asked():
     config = {"experiment": "prediction",
               "plugins": {"plant": {"name": "henon", "params": {}},
                           "learner": {"name": "ss-fbem", "params": {"rho": 0.4}}},
-              "params": {"steps": 40, "history": False}}
+              "params": {"steps": 40, "history": False, "on_invalid": "raise"}}
     out = run_experiment(config, 0)
     assert set(out) == {"rules", "rmse"}
     config["params"]["history"] = True
