@@ -72,16 +72,16 @@ import numpy as np
 
 from ._validation import check_choice, check_range
 from .designer import Designer
-from .errors import ValidationError
+from .errors import StateError, ValidationError
+from .law import FALLBACKS, UNEXPLORED, acting_rules, pdc_input
 from .plant import check_input_limits
 from .registry import make
 from .solver import DEFAULT_SOLVER, TIME_LIMIT, Solver
+from .state import StateReader
 from .types import Design, RuleBase
 
 __all__ = ["PDCController", "StepDesign", "FALLBACKS", "UNEXPLORED"]
 
-FALLBACKS = ("keep", "withhold", "relax")
-UNEXPLORED = ("nearest", "zero")
 
 
 @dataclass(frozen=True)
@@ -159,23 +159,34 @@ class PDCController:
         self._K = np.zeros((0, 0, 0))
         self._u0 = np.zeros((0, 0))
         self._rev = np.zeros(0, dtype=np.int64)
+        self._margin = np.zeros(0)
+        self._bound = np.zeros(0, dtype=bool)
 
     # ---------------------------------------------------------------- storage
     def _ensure(self, rb: RuleBase) -> None:
         c, n, m = rb.n_rules, rb.n_states, rb.n_inputs
         if (n, m) != (self._n, self._m):
-            self._n, self._m = n, m
-            self._K = np.zeros((0, m, n))
-            self._u0 = np.zeros((0, m))
-            self._rev = np.zeros(0, dtype=np.int64)
+            self._allocate(n, m, 0)
         old = self._rev.shape[0]
         if c > old:
-            cap = max(c, 2 * old, 16)
-            K = np.zeros((cap, m, n))
-            u0 = np.zeros((cap, m))
-            rev = np.full(cap, -1, dtype=np.int64)
-            K[:old], u0[:old], rev[:old] = self._K, self._u0, self._rev
-            self._K, self._u0, self._rev = K, u0, rev
+            self._grow(max(c, 2 * old, 16))
+
+    def _allocate(self, n: int, m: int, rows: int) -> None:
+        """Storage for ``rows`` rules of ``n`` states and ``m`` inputs, none with gains."""
+        self._n, self._m = n, m
+        self._K = np.zeros((rows, m, n))
+        self._u0 = np.zeros((rows, m))
+        self._rev = np.full(rows, -1, dtype=np.int64)
+        self._margin = np.full(rows, np.nan)
+        self._bound = np.zeros(rows, dtype=bool)
+
+    def _grow(self, cap: int) -> None:
+        old = self._rev.shape[0]
+        kept = (self._K, self._u0, self._rev, self._margin, self._bound)
+        self._allocate(self._n, self._m, cap)
+        for new, value in zip((self._K, self._u0, self._rev, self._margin, self._bound), kept,
+                              strict=True):
+            new[:old] = value
 
     def has_gains(self, rules: np.ndarray) -> np.ndarray:
         """Whether each of ``rules`` holds certified gains."""
@@ -187,11 +198,21 @@ class PDCController:
             return None
         return self._K[rule].copy(), self._u0[rule].copy()
 
+    def certificate(self, rule: int) -> tuple[int, float, bool] | None:
+        """``(revision, margin, input_bound)`` of a rule's certified gains: the model
+        revision they were designed for, the certificate margin of that design and whether
+        it certified the input bound; None if the rule never had certified gains."""
+        if rule >= self._rev.shape[0] or self._rev[rule] < 0:
+            return None
+        return int(self._rev[rule]), float(self._margin[rule]), bool(self._bound[rule])
+
     def _store(self, design: Design, rb: RuleBase) -> None:
         idx = np.asarray(design.rules, dtype=np.intp)
         self._K[idx] = design.K
         self._u0[idx] = design.u0
         self._rev[idx] = rb.revision[idx]
+        self._margin[idx] = design.margin
+        self._bound[idx] = design.input_bound
 
     # ----------------------------------------------------------------- design
     def _variant(self, kind: str) -> Designer | None:
@@ -220,13 +241,7 @@ class PDCController:
 
     def _weights(self, rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rules acting at ``x`` and their weights ``mu^ir`` (nearest rule if none active)."""
-        if rb.n_rules == 0:
-            return np.zeros(0, dtype=np.intp), np.zeros(0)
-        mu = rb.activations(x)
-        idx = np.flatnonzero(mu)
-        if idx.size == 0 and self.unexplored == "nearest":
-            return np.array([rb.nearest(x)]), np.ones(1)
-        return idx, mu[idx]
+        return acting_rules(rb, x, self.unexplored)
 
     def update(
         self, rb: RuleBase, x: np.ndarray, target: tuple[np.ndarray, np.ndarray] | None = None
@@ -289,20 +304,54 @@ class PDCController:
         With ``target = (r(k), r(k+1))``: the tracking law of the module docstring.
         """
         self._ensure(rb)
-        idx, w = self._weights(rb, x)
-        if self.fallback != "keep":
-            keep = self._rev[idx] >= 0
-            idx, w = idx[keep], w[keep]
-        if idx.size == 0:
-            zero = np.zeros(self._m)
-            return zero, zero.copy()
-        if self.fallback != "keep":
-            w = w / w.sum()
-        if target is None:
-            lin = w @ (self._K[idx] @ x)
-            return lin + w @ self._u0[idx], lin
-        r, r_next = target
-        lin = w @ (self._K[idx] @ (x - r))
-        ff = np.einsum("cmn,cn->cm", np.linalg.pinv(rb.B[idx]), r_next - rb.A[idx] @ r)
-        ff[self._rev[idx] < 0] = 0.0  # under "keep", a rule without gains contributes nothing
-        return lin + w @ (self._u0[idx] + ff), lin
+        return pdc_input(rb, x, self._K, self._u0, self._rev, self._m, self.fallback,
+                         self.unexplored, target)
+
+    # ----------------------------------------------------------------- saving
+    def state_dict(self) -> dict[str, Any]:
+        """The certified gains, for saving: ``n``, ``m`` and the arrays ``K`` (r, m, n),
+        ``u0`` (r, m), ``revision`` (r,) (-1: no gains), ``margin`` (r,) and
+        ``input_bound`` (r,) of the first ``r`` rules (up to the last one with gains).
+
+        Raises
+        ------
+        StateError
+            A rule's certified gains have no finite, non-negative certificate margin (the
+            designer reported none): such gains cannot be saved as certified.
+        """
+        has = np.flatnonzero(self._rev >= 0)
+        rows = int(has[-1]) + 1 if has.size else 0
+        bad = has[~(np.isfinite(self._margin[has]) & (self._margin[has] >= 0.0))]
+        if bad.size:
+            raise StateError(
+                f"the certified gains of rule(s) {bad.tolist()} have no finite, non-negative "
+                f"certificate margin (got {self._margin[bad].tolist()}); the designer "
+                f"{type(self.designer).__name__} must report Design.margin")
+        return {"n": self._n, "m": self._m, "K": self._K[:rows].copy(),
+                "u0": self._u0[:rows].copy(), "revision": self._rev[:rows].copy(),
+                "margin": self._margin[:rows].copy(), "input_bound": self._bound[:rows].copy()}
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this controller (which has designed nothing),
+        checked: finite gains and offsets, revisions >= -1, and for every rule with gains a
+        finite, non-negative margin. On a problem the controller is unchanged."""
+        r = StateReader(state, "controller gains")
+        if np.any(self._rev >= 0):
+            raise StateError("PDCController.load_state needs a controller without gains")
+        n, m = r.int("n"), r.int("m")
+        revision = r.array("revision", (None,), "i", low=-1)
+        rows = revision.shape[0]
+        if rows and (n < 1 or m < 1):
+            raise r.fail("n", f"and m must be >= 1 for a controller with gains, got {n}, {m}")
+        K, u0 = r.array("K", (rows, m, n)), r.array("u0", (rows, m))
+        margin = r.array("margin", (rows,), finite=False)
+        bound = r.array("input_bound", (rows,), "b")
+        has = revision >= 0
+        bad = np.flatnonzero(has & ~(np.isfinite(margin) & (margin >= 0.0)))
+        if bad.size:
+            raise r.fail("margin", f"must be finite and >= 0 for every rule with gains; rule(s) "
+                         f"{bad.tolist()} have {margin[bad].tolist()}")
+        r.finish()
+        self._allocate(n, m, rows)
+        self._K[:], self._u0[:], self._rev[:] = K, u0, revision
+        self._margin[:], self._bound[:] = margin, bound

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __all__ = [
     "EfuzzyError", "ValidationError", "ConfigError", "PluginNotFoundError", "DivergenceError",
+    "StateError",
 ]
 
 
@@ -32,3 +33,12 @@ class PluginNotFoundError(EfuzzyError, LookupError):
 
 class DivergenceError(EfuzzyError, FloatingPointError):
     """A simulated plant's state became non-finite (the run cannot go on)."""
+
+
+class StateError(ValidationError):
+    """A saved state cannot be written or read back: a learner or setting that cannot be
+    saved, or a state file that is missing, truncated, tampered with or of another format
+    version (:mod:`efuzzy.state`).
+
+    The message names the file or entry and what is wrong with it.
+    """

@@ -6,15 +6,25 @@ River's per-sample style: :meth:`Learner.learn_one` consumes one transition
 ever sees. :meth:`Learner.n_active` counts the rules active at a state; its default asks the
 snapshot, and a learner that can answer without one overrides it (the closed loop records the
 count at every step).
+
+Saving (:meth:`Learner.state_dict`, :meth:`Learner.load_state`, :meth:`Learner.from_state`):
+a learner that supports it hands out what it has learnt as arrays and JSON values, and
+restores them, checked, into a fresh instance built with the same parameters, so that the
+restored learner continues bit for bit. :meth:`efuzzy.OnlineController.save` writes that
+state with the controller's (:mod:`efuzzy.state`); a learner that does not support it
+raises :class:`~efuzzy.errors.StateError` there.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from .base import Component
+from .errors import StateError
 from .types import RuleBase
 
 __all__ = ["Learner"]
@@ -48,3 +58,46 @@ class Learner(Component, ABC):
         """
         rb = self.rule_base()
         return int(rb.active(x).size) if rb.n_rules else 0
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """What this learner has learnt, for saving: entry name -> value.
+
+        Values are numpy arrays (``float64``, ``int64`` or ``bool``) or JSON values (None,
+        bool, int, finite float, str, and lists or string-keyed dicts of them). The
+        parameters are not part of it (:meth:`get_params` gives them). Together they must
+        let :meth:`load_state` rebuild a learner that continues bit for bit.
+
+        Raises
+        ------
+        StateError
+            By default: this learner does not support saving.
+        """
+        raise StateError(
+            f"learner {type(self).__name__} does not support saving its state: it implements "
+            "no state_dict() / load_state() (see efuzzy.learner.Learner.state_dict)")
+
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore what :meth:`state_dict` returned into this learner.
+
+        The learner must be unfitted and built with the parameters the state was saved
+        with. Every entry is checked (shapes consistent with the parameters, finite values,
+        symmetric positive definite covariances, non-negative counters); on any problem a
+        :class:`~efuzzy.errors.StateError` names the entry and the learner is unchanged.
+
+        Raises
+        ------
+        StateError
+            By default: this learner does not support saving.
+        """
+        raise StateError(
+            f"learner {type(self).__name__} does not support loading a saved state: it "
+            "implements no state_dict() / load_state() (see efuzzy.learner.Learner)")
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any], **params: Any) -> Learner:
+        """A learner built with ``params`` that continues from ``state``
+        (:meth:`load_state`)."""
+        learner = cls(**params)
+        learner.load_state(state)
+        return learner

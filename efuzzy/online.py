@@ -37,8 +37,10 @@ the same, bit for bit, for the same inputs.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,6 +51,7 @@ from .controller import FALLBACKS, UNEXPLORED, PDCController
 from .designer import Designer
 from .errors import EfuzzyError, ValidationError
 from .history import History, history_target
+from .law import TRACKING
 from .learner import Learner
 from .plant import check_input_limits
 from .reference import Reference, as_reference
@@ -58,7 +61,6 @@ from .solver import Solver
 __all__ = ["OnlineController", "ON_INVALID", "TRACKING"]
 
 ON_INVALID = ("raise", "skip")
-TRACKING = ("feedforward", "shift")
 
 
 class OnlineController:
@@ -333,6 +335,47 @@ class OnlineController:
             self.learner.learn_one(self._prev[0], self._prev[1], e)
         self._prev = None
         self.k = k + 1
+
+    # ------------------------------------------------------------------ saving
+    def save(self, path: str | os.PathLike) -> Path:
+        """Save this controller to the directory ``path`` (:mod:`efuzzy.persist`): the
+        learner's state, the certified gains with their margins and revisions, the PDC
+        law's settings and the configuration, as versioned JSON plus an ``.npz`` (no
+        pickle), written atomically. :meth:`load` resumes from it; :func:`efuzzy.load_policy`
+        applies the saved law alone.
+
+        Raises
+        ------
+        StateError
+            Something that cannot be saved (a learner without
+            :meth:`~efuzzy.learner.Learner.state_dict`, a parameter that is not a number,
+            string, array or plug-in, gains without a certificate margin). The
+            previous state at ``path`` is kept then.
+        """
+        from .persist import save_controller
+
+        return save_controller(self, path)
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike, *, learner: Any = None, designer: Any = None,
+        solver: Any = None, deadline: float | bool | None = None, on_invalid: str | None = None,
+        reference: Any = None, history: bool | str | Any = True,
+    ) -> OnlineController:
+        """The controller saved at ``path`` by :meth:`save`: its next :meth:`step` gives the
+        input the uninterrupted controller would have given, bit for bit
+        (:func:`efuzzy.persist.load_controller`, which documents the overrides).
+
+        Raises
+        ------
+        StateError
+            A missing, truncated, tampered or wrong-version state, naming the problem.
+        """
+        from .persist import load_controller
+
+        return load_controller(path, learner=learner, designer=designer, solver=solver,
+                               deadline=deadline, on_invalid=on_invalid, reference=reference,
+                               history=history)
 
     # --------------------------------------------------------------------- log
     def retract(self) -> None:

@@ -32,7 +32,7 @@ from .plant import Plant
 from .solver import Solver
 
 __all__ = ["GROUPS", "INTERFACES", "PluginInfo", "PluginWarning", "availability", "get", "make",
-           "list_plugins", "names", "refresh"]
+           "list_plugins", "names", "refresh", "registered_name"]
 
 #: Short group names accepted by :func:`make` / :func:`get`, and their entry-point groups.
 GROUPS: dict[str, str] = {
@@ -142,6 +142,15 @@ def list_plugins(group: str | None = None) -> list[PluginInfo]:
 def names(group: str) -> list[str]:
     """Names of the plug-ins of ``group`` that loaded (usable here or not)."""
     return [info.name for info in list_plugins(group) if info.loaded]
+
+
+def registered_name(group: str, cls: type) -> str | None:
+    """The registry name under which ``cls`` itself is registered in ``group`` (its entry
+    point targets ``module:qualname``), or None; a subclass of a registered class is not
+    registered. Nothing is imported."""
+    target = f"{cls.__module__}:{cls.__qualname__}"
+    found = [name for name, ep in _entry_points(_group(group)).items() if ep.value == target]
+    return found[0] if found else None
 
 
 def get(group: str, name_or_class: str | type) -> type:

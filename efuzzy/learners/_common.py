@@ -15,12 +15,13 @@ from typing import Any
 import numpy as np
 
 from .._validation import all_finite, as_matrix, as_vector, check_choice
-from ..errors import ValidationError
+from ..errors import StateError, ValidationError
 from ..memberships import GlobalRule
+from ..state import StateReader
 from ..types import RuleBase
 
 __all__ = ["INPUT_MODELS", "InputModel", "Samples", "require_input_matrix", "vector",
-           "one_rule", "no_rule"]
+           "one_rule", "no_rule", "state_dimensions", "unfitted"]
 
 INPUT_MODELS = ("known", "learned")
 _ONE = np.ones(1)
@@ -191,3 +192,36 @@ class Samples:
 
     def check_next(self, x: np.ndarray, x_next: Any) -> np.ndarray:
         return vector("x_next", x_next, x.shape[0])
+
+
+def state_dimensions(reader: StateReader, samples: Samples, inputs: InputModel | None,
+                     learnt: int) -> tuple[int, int] | None:
+    """The ``n``, ``m`` entries of a learner state, checked against the dimensions the
+    parameters fix (``samples``, ``inputs``); None when the state has none yet, which only a
+    learner that has learnt nothing (``learnt == 0``) may have."""
+    n, m = reader.int("n", 1, optional=True), reader.int("m", 1, optional=True)
+    if n is None or m is None:
+        if (n, m, learnt) != (None, None, 0):
+            raise StateError(f"{reader.owner}: n and m are fixed by the first sample; got "
+                             f"n={n}, m={m} after {learnt} samples")
+        return None
+    if learnt == 0:
+        raise StateError(f"{reader.owner}: n={n} and m={m} are given, but only a first sample "
+                         "fixes them and n_samples is 0")
+    for key, value, fixed in (("n", n, samples.states), ("m", m, samples.inputs)):
+        if fixed is not None and value != fixed:
+            raise reader.fail(key, f"is {value}, but the parameters fix {fixed} "
+                              f"({samples.states_from if key == 'n' else 'input_matrix'})")
+    if inputs is not None:
+        try:
+            inputs.check(np.zeros(m))
+        except ValidationError as exc:
+            raise reader.fail("m", f"is not possible with these parameters: {exc}") from None
+    return n, m
+
+
+def unfitted(learner: Any, fitted: bool) -> None:
+    """Refuse :meth:`load_state` on a learner that has learnt already."""
+    if fitted:
+        raise StateError(f"{type(learner).__name__}.load_state needs an unfitted learner; this "
+                         f"one has learnt {learner.n_samples} samples (use a fresh instance)")

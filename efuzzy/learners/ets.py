@@ -48,8 +48,9 @@ from .._validation import as_matrix, check_choice, check_range
 from ..errors import ValidationError
 from ..learner import Learner
 from ..memberships import GaussianClusters, gaussian_memberships
+from ..state import StateReader
 from ..types import RuleBase
-from ._common import InputModel, Samples
+from ._common import InputModel, Samples, state_dimensions, unfitted
 from ._rls import weighted_rls
 
 __all__ = ["ETS"]
@@ -300,6 +301,59 @@ class ETS(Learner):
     def potentials(self) -> np.ndarray:
         """(c,) copy of the focal points' potentials (for diagnostics and tests)."""
         return self._potential[: self._c].copy()
+
+    # ------------------------------------------------------------------ saving
+    def state_dict(self) -> dict[str, Any]:
+        """Everything learnt (:meth:`efuzzy.learner.Learner.state_dict`): ``n``, ``m``
+        (None before the first sample), ``rules`` (``c``), ``n_samples``, ``n_created``,
+        ``n_replaced``, ``sigma`` (the running sum of ``||z||^2``) and the arrays ``focal``
+        (c, 2n) focal points, ``potential`` (c,), ``theta`` (c, p, n), ``P`` (c, p, p),
+        ``revision`` (c,) and ``beta`` (2n,) (the running sum of ``z``)."""
+        n, c = self._samples.n, self._c
+        state: dict[str, Any] = {"n": n, "m": self._samples.m, "rules": c,
+                                 "n_samples": self.n_samples, "n_created": self.n_created,
+                                 "n_replaced": self.n_replaced}
+        if n is not None:
+            state["sigma"] = self._sigma
+            for key, name in (("focal", "_focal"), ("potential", "_potential"),
+                              ("theta", "_theta"), ("P", "_P"), ("revision", "_rev")):
+                state[key] = getattr(self, name)[:c].copy()
+            state["beta"] = self._beta.copy()
+        return state
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unfitted learner, checked: dimensions,
+        finite focal points, potentials and models, symmetric positive definite
+        covariances, non-negative revisions and counters (``rules <= n_created``,
+        ``n_created + n_replaced <= n_samples``). On a problem the learner is unchanged."""
+        r = StateReader(state, "ETS state")
+        unfitted(self, self._samples.n is not None)
+        samples = r.int("n_samples")
+        created = r.int("n_created", 0, samples)
+        replaced = r.int("n_replaced", 0, samples - created)
+        c = r.int("rules", 0, created)
+        dims = state_dimensions(r, self._samples, self._inputs, samples)
+        if dims is None:
+            r.finish()
+            return
+        n, m = dims
+        p = self._inputs.width(n, m)
+        sigma = r.float("sigma", 0.0)
+        focal, potential = r.array("focal", (c, 2 * n)), r.array("potential", (c,))
+        theta, P = r.array("theta", (c, p, n)), r.covariances("P", (c, p, p))
+        revision, beta = r.array("revision", (c,), "i", low=0), r.array("beta", (2 * n,))
+        r.finish()
+        self._inputs.fix(n, m)
+        self._allocate(n, m)
+        self._samples.n, self._samples.m = n, m
+        while self._focal.shape[0] < c:  # the capacity learning would have reached
+            self._grow()
+        for name, value in (("_focal", focal), ("_potential", potential), ("_theta", theta),
+                            ("_P", P), ("_rev", revision)):
+            getattr(self, name)[:c] = value
+        self._beta, self._sigma, self._c = beta, sigma, c
+        self.n_samples, self.n_created = samples, created
+        self.n_replaced = replaced
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:

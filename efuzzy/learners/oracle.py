@@ -27,8 +27,9 @@ from .._validation import check_range
 from ..errors import ValidationError
 from ..learner import Learner
 from ..plant import Plant
+from ..state import StateReader
 from ..types import RuleBase
-from ._common import Samples, no_rule, one_rule
+from ._common import Samples, no_rule, one_rule, unfitted
 
 __all__ = ["PlantOracle"]
 
@@ -144,6 +145,30 @@ class PlantOracle(Learner):
         if self._model is None:
             return no_rule(self._samples.n, self._samples.m)
         return one_rule(*self._model, self.revision)
+
+    def state_dict(self) -> dict[str, Any]:
+        """``revision``, ``n_samples`` (the time index of the current state) and, once a
+        transition was seen, the linearisation ``a0`` (n,), ``A`` (n, n), ``B`` (n, m)
+        (:meth:`efuzzy.learner.Learner.state_dict`). The plant is not part of it: it is
+        made again from the parameters (``plant`` must then be a registry name)."""
+        state: dict[str, Any] = {"revision": self.revision, "n_samples": self.n_samples}
+        if self._model is not None:
+            state.update(zip(("a0", "A", "B"), (a.copy() for a in self._model), strict=True))
+        return state
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unused oracle, checked (shapes of the
+        plant's dimensions, finite values, counters); on a problem it is unchanged."""
+        r = StateReader(state, "PlantOracle state")
+        unfitted(self, self.n_samples > 0)
+        samples = r.int("n_samples")
+        revision = r.int("revision", 0, samples)
+        n, m = self._samples.n, self._samples.m
+        model = None
+        if samples:
+            model = (r.array("a0", (n,)), r.array("A", (n, n)), r.array("B", (n, m)))
+        r.finish()
+        self._model, self.revision, self.n_samples = model, revision, samples
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:

@@ -19,8 +19,9 @@ import numpy as np
 from .._validation import check_range
 from ..errors import ValidationError
 from ..learner import Learner
+from ..state import StateReader
 from ..types import RuleBase
-from ._common import InputModel, Samples, no_rule, one_rule
+from ._common import InputModel, Samples, no_rule, one_rule, state_dimensions, unfitted
 from ._rls import weighted_rls
 
 __all__ = ["RLSAffine"]
@@ -134,6 +135,40 @@ class RLSAffine(Learner):
     def covariance(self) -> np.ndarray | None:
         """Copy of the RLS covariance ``P`` (None before the first sample)."""
         return None if self._P is None else self._P[0].copy()
+
+    def state_dict(self) -> dict[str, Any]:
+        """``n``, ``m`` (None before the first sample), ``revision``, ``n_samples`` and,
+        once fitted, the arrays ``theta`` (1, p, n), ``P`` (1, p, p) and ``trace0`` (1,)
+        (:meth:`efuzzy.learner.Learner.state_dict`)."""
+        state: dict[str, Any] = {"n": self._samples.n, "m": self._samples.m,
+                                 "revision": self.revision, "n_samples": self.n_samples}
+        if self._theta is not None:
+            state.update(theta=self._theta.copy(), P=self._P.copy(), trace0=self._trace0.copy())
+        return state
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unfitted learner, checked (dimensions,
+        finite model, symmetric positive definite covariance, positive trace, counters);
+        on a problem the learner is unchanged."""
+        r = StateReader(state, "RLSAffine state")
+        unfitted(self, self._theta is not None)
+        samples = r.int("n_samples")
+        revision = r.int("revision", 0, samples)
+        dims = state_dimensions(r, self._samples, self._inputs, samples)
+        if dims is None:
+            r.finish()
+            return
+        n, m = dims
+        p = self._inputs.width(n, m)
+        theta, P = r.array("theta", (1, p, n)), r.covariances("P", (1, p, p))
+        trace0 = r.array("trace0", (1,))
+        if trace0[0] <= 0.0:
+            raise r.fail("trace0", "must be positive")
+        r.finish()
+        self._inputs.fix(n, m)
+        self._samples.n, self._samples.m = n, m
+        self._theta, self._P, self._trace0 = theta, P, trace0
+        self.revision, self.n_samples = revision, samples
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:

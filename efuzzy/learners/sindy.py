@@ -37,8 +37,9 @@ import numpy as np
 from .._validation import check_int, check_range
 from ..errors import ConfigError, ValidationError
 from ..learner import Learner
+from ..state import StateReader
 from ..types import RuleBase
-from ._common import InputModel, Samples, no_rule, one_rule
+from ._common import InputModel, Samples, no_rule, one_rule, state_dimensions, unfitted
 
 __all__ = ["SINDy"]
 
@@ -258,6 +259,65 @@ class SINDy(Learner):
     def coefficients(self) -> np.ndarray | None:
         """(n, terms) copy of the identified coefficients ``Xi`` (None before the first fit)."""
         return None if self._coef is None else self._coef.copy()
+
+    # ------------------------------------------------------------------ saving
+    def state_dict(self) -> dict[str, Any]:
+        """Everything learnt (:meth:`efuzzy.learner.Learner.state_dict`): ``n``, ``m``
+        (None before the first sample), ``n_samples``, ``n_fits``, ``fit_failures``,
+        ``fitted_at``, ``revision``; the array ``buffer`` (window, 2n + m), the ring of
+        ``[x, u, x_next]`` rows the next fits use, and after the first fit ``coef``
+        (n, terms) and ``powers`` (terms, variables), the identified map. No pysindy object
+        is kept between fits, so nothing is refitted when the state is loaded; the
+        linearisation is computed again from ``coef`` at the last ``x_next``."""
+        state: dict[str, Any] = {"n": self._samples.n, "m": self._samples.m,
+                                 "n_samples": self.n_samples, "n_fits": self.n_fits,
+                                 "fit_failures": self.fit_failures, "fitted_at": self._fitted_at,
+                                 "revision": self.revision}
+        if self._buffer is not None:
+            state["buffer"] = self._buffer.copy()
+        if self._coef is not None:
+            state.update(coef=self._coef.copy(), powers=self._powers.copy())
+        return state
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unfitted learner, checked: dimensions, a
+        finite window of this ``window``, finite coefficients of a library of at most this
+        ``degree``, counters; on a problem the learner is unchanged."""
+        r = StateReader(state, "SINDy state")
+        unfitted(self, self._buffer is not None)
+        samples = r.int("n_samples")
+        fits = r.int("n_fits", 0, samples)
+        failures = r.int("fit_failures", 0, samples - fits)
+        fitted_at = r.int("fitted_at", 0, samples)
+        revision = r.int("revision", 0, samples)
+        dims = state_dimensions(r, self._samples, self._inputs, samples)
+        if dims is None:
+            r.finish()
+            return
+        n, m = dims
+        buffer = r.array("buffer", (self.window, 2 * n + m))
+        coef = powers = model = None
+        if fits:
+            v = n + (m if self._inputs.learned else 0)
+            powers = r.array("powers", (None, v), "i", low=0)
+            if powers.shape[0] > self._terms(n, m) or np.any(powers.sum(axis=1) > self.degree):
+                raise r.fail("powers", f"is not a polynomial library of degree <= {self.degree} "
+                             f"in {v} variables")
+            coef = r.array("coef", (n, powers.shape[0]))
+        r.finish()
+        inputs_before = self._inputs.B
+        self._inputs.fix(n, m)
+        if coef is not None:
+            x_c = buffer[(samples - 1) % self.window, n + m :]
+            model = self._linearise(coef, powers, x_c, n, m)
+            if not all(np.all(np.isfinite(a)) for a in model):
+                self._inputs.B = inputs_before
+                raise r.fail("coef", f"gives a linearisation at x_c={x_c.tolist()} that is not "
+                             "finite")
+        self._buffer, self._samples.n, self._samples.m = buffer, n, m
+        self._coef, self._powers, self._model = coef, powers, model
+        self.n_samples, self.n_fits, self.fit_failures = samples, fits, failures
+        self._fitted_at, self.revision = fitted_at, revision
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:

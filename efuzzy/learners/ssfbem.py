@@ -23,9 +23,10 @@ import numpy as np
 
 from .. import granules
 from .._validation import all_finite, as_matrix, as_vector, check_choice, check_range
-from ..errors import ValidationError
+from ..errors import StateError, ValidationError
 from ..learner import Learner
 from ..memberships import BoxGranules
+from ..state import StateReader
 from ..types import RuleBase
 from ._common import require_input_matrix
 
@@ -515,6 +516,78 @@ class SSFBeM(Learner):
     def covariances(self) -> np.ndarray:
         """(c, p, p) copy of the RLS covariance matrices (for diagnostics and tests)."""
         return self._P[: self._c].copy()
+
+    # ------------------------------------------------------------------ saving
+    def state_dict(self) -> dict[str, Any]:
+        """Everything learnt (:meth:`efuzzy.learner.Learner.state_dict`).
+
+        ``n``, ``m`` (None before the first sample), ``rules`` (``c``), ``n_created``,
+        ``n_samples``; once the dimensions are fixed, the arrays
+        ``lower``, ``upper`` (c, n) granule supports in granulation coordinates, ``theta``
+        (c, p, n) local models, ``P`` (c, p, p) RLS covariances, ``trace0`` (c,) traces of
+        the initial covariances (the windup guard) and ``revision`` (c,). The input matrix
+        and the granulation map follow from the parameters.
+        """
+        state: dict[str, Any] = {"n": self._n, "m": self._m, "rules": self._c,
+                                 "n_created": self.n_created, "n_samples": self.n_samples}
+        if self._n is not None:
+            c = self._c
+            for key, name in (("lower", "_lower"), ("upper", "_upper"), ("theta", "_theta"),
+                              ("P", "_P"), ("trace0", "_trace0"), ("revision", "_rev")):
+                state[key] = getattr(self, name)[:c].copy()
+        return state
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unfitted learner, checked: dimensions that
+        agree with ``input_matrix`` and ``bounds``, granules with ``lower <= upper`` no
+        wider than ``rho``, finite models, symmetric positive definite covariances,
+        positive initial traces, non-negative revisions and consistent counters
+        (``rules <= n_created <= n_samples``). On a problem the learner is unchanged."""
+        r = StateReader(state, "SSFBeM state")
+        if self._n is not None or self.n_samples:
+            raise StateError("SSFBeM.load_state needs an unfitted learner; this one has "
+                             f"learnt {self.n_samples} samples (use a fresh instance)")
+        n, m = r.int("n", 1, optional=True), r.int("m", 1, optional=True)
+        samples = r.int("n_samples")
+        created = r.int("n_created", 0, samples)
+        c = r.int("rules", 0, created)
+        if n is None or m is None:
+            if (n, m, samples) != (None, None, 0):
+                raise StateError(f"SSFBeM state: n and m are fixed by the first sample; got "
+                                 f"n={n}, m={m} after {samples} samples")
+            r.finish()
+            return
+        declared = self._declared_states()
+        if declared is not None and n != declared:
+            raise r.fail("n", f"is {n}, but the parameters fix {declared} states")
+        if self.input_matrix is not None and m != self.input_matrix.shape[1]:
+            raise r.fail("m", f"is {m}, but input_matrix has {self.input_matrix.shape[1]} "
+                         "columns")
+        try:
+            require_input_matrix(m, self.input_matrix, self.input_model)
+        except ValidationError as exc:
+            raise r.fail("m", f"is not possible with these parameters: {exc}") from None
+        p = 1 + n + (m if self.input_model == "learned" else 0)
+        lower, upper = r.array("lower", (c, n)), r.array("upper", (c, n))
+        if np.any(lower > upper):
+            raise r.fail("upper", "must be >= lower in every rule and state")
+        if np.any(upper - lower > self.rho):
+            raise r.fail("upper", f"holds a granule wider than rho = {self.rho!r}")
+        theta = r.array("theta", (c, p, n))
+        P = r.covariances("P", (c, p, p))
+        trace0 = r.array("trace0", (c,))
+        if np.any(trace0 <= 0.0):
+            raise r.fail("trace0", "must be positive")
+        revision = r.array("revision", (c,), "i", low=0)
+        r.finish()
+        self._allocate(n, m)
+        while self._lower.shape[0] < c:  # the capacity learning would have reached
+            self._grow()
+        for name, value in (("_lower", lower), ("_upper", upper), ("_theta", theta),
+                            ("_P", P), ("_trace0", trace0), ("_rev", revision)):
+            getattr(self, name)[:c] = value
+        self._c, self.n_created, self.n_samples = c, created, samples
+        self._memo = None
 
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
