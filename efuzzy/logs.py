@@ -162,8 +162,9 @@ def _problems(frame: pd.DataFrame, xs: list[str], us: list[str]
                           "(rows must be sorted by k, without duplicates)")
             continue
         if last is not None and k[i] > k[last] + 1:
-            gaps.append((i, f"rows k = {int(k[last]) + 1}..{int(k[i]) - 1} are missing (k "
-                            f"jumps from {int(k[last])} to {int(k[i])})"))
+            absent = (f"row k = {int(k[last]) + 1} is" if k[i] == k[last] + 2 else
+                      f"rows k = {int(k[last]) + 1}..{int(k[i]) - 1} are")
+            gaps.append((i, f"{absent} missing (k jumps from {int(k[last])} to {int(k[i])})"))
             missing += int(k[i] - k[last]) - 1
         last = i
     data = {}
@@ -181,11 +182,12 @@ def _problems(frame: pd.DataFrame, xs: list[str], us: list[str]
 
 
 def _refuse(problems: list[tuple[int, str]], k: list[Any]) -> ValidationError:
-    row, reason = problems[0]
-    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    shown = "; ".join(f"log row {row} (counting from 0; k = {k[row]!r}): {reason}"
+                      for row, reason in problems[:3])
+    more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
     return ValidationError(
-        f"log row {row} (counting from 0; k = {k[row]!r}): {reason}{more}; nothing was "
-        "learnt. Pass on_invalid='skip' (--on-invalid skip) to leave such rows out")
+        f"{shown}{more}; nothing was learnt. Pass on_invalid='skip' (--on-invalid skip) to "
+        "leave such rows out")
 
 
 def learn_log(

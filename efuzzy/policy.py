@@ -198,7 +198,7 @@ def encode_law(rule_base: RuleBase, gains: Mapping[str, Any] | None, *,
         else:
             fields[name] = value
     n, m = rule_base.n_states, rule_base.n_inputs
-    if gains is None:
+    if gains is None or not gains["revision"].size:  # no gains: shaped as the rule base
         gains = {"K": np.zeros((0, m, n)), "u0": np.zeros((0, m)),
                  "revision": np.zeros(0, np.int64), "margin": np.zeros(0),
                  "input_bound": np.zeros(0, bool)}

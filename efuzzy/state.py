@@ -317,6 +317,7 @@ def _manifest(directory: Path) -> dict[str, Any]:
     if actual != recorded:
         raise StateError(f"{str(file)!r} was modified after it was written: its SHA-256 "
                          "does not match the recorded one (tampered or corrupted)")
+    manifest["integrity"] = integrity
     return manifest
 
 
@@ -477,9 +478,10 @@ class StateReader:
             raise self.fail(key, f"must have shape {want}, got {value.shape}")
         if finite and kind == "f" and not np.isfinite(value).all():
             bad = np.argwhere(~np.isfinite(value))[0].tolist()
-            raise self.fail(key, f"must be finite, got {value[tuple(bad)]!r} at index {bad}")
+            raise self.fail(key, f"must be finite, got {value[tuple(bad)].item()!r} at index "
+                            f"{bad}")
         if low is not None and value.size and value.min() < low:
-            raise self.fail(key, f"must be >= {low}, got {value.min()!r}")
+            raise self.fail(key, f"must be >= {low}, got {value.min().item()!r}")
         return np.array(value, dtype=dtype, copy=True)
 
     def covariances(self, key: str, shape: tuple[int | None, ...]) -> np.ndarray:

@@ -18,7 +18,12 @@ What a learner promises, and the checks verify:
 * the :class:`~efuzzy.types.RuleBase` snapshot is read-only, is a copy (later learning does
   not change it), is consistent with ``n_rules`` and with ``predict_one`` wherever a rule is
   active, its membership (of whatever family) passes its own invariants and gives
-  normalised activations, and a rule whose ``revision`` did not change kept its local model.
+  normalised activations, and a rule whose ``revision`` did not change kept its local model;
+* saving is optional, but a learner whose ``state_dict`` does not raise
+  :class:`~efuzzy.errors.StateError` hands out numbers, strings and arrays only
+  (:mod:`efuzzy.state`), and a fresh learner loading that state, unfitted or mid-stream,
+  continues bit for bit; ``load_state`` refuses a fitted learner, and a state with a
+  non-finite, negative, missing, truncated or extra entry.
 
 The checks read only the learner-neutral contract of the snapshot (local models, membership
 evaluation, active set, nearest rule, revisions), so SS-FBeM's box granules, Gaussian
@@ -28,13 +33,17 @@ clusters and one-rule learners are checked alike.
 from __future__ import annotations
 
 import functools
+import io
+import json
 import pickle
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from ..errors import EfuzzyError, ValidationError
+from ..errors import EfuzzyError, StateError, ValidationError
 from ..learner import Learner
+from ..state import from_json, to_json
 from ..types import RuleBase
 
 __all__ = ["learner_checks", "henon_stream"]
@@ -359,6 +368,77 @@ def check_pickle(learner: Learner, stream: Stream) -> None:
     )
 
 
+def _through_files(state: dict[str, Any]) -> dict[str, Any]:
+    """``state`` written as JSON and ``.npy`` (no pickle) and read back."""
+    out: dict[str, Any] = {}
+    for key, value in state.items():
+        if isinstance(value, np.ndarray):
+            buf = io.BytesIO()
+            np.save(buf, value, allow_pickle=False)
+            buf.seek(0)
+            out[key] = np.load(buf, allow_pickle=False)
+        else:
+            out[key] = from_json(json.loads(json.dumps(to_json(value, key), allow_nan=False)))
+    return out
+
+
+def _refused(learner: Learner, state: dict[str, Any], what: str) -> None:
+    fresh = learner.clone()
+    try:
+        fresh.load_state(state)
+    except StateError:
+        assert _same_snapshot(fresh.rule_base(), learner.clone().rule_base()), (
+            f"a refused load_state (a state with {what}) changed the learner")
+        return
+    except Exception as exc:  # noqa: BLE001 - any other error type breaks the contract
+        raise AssertionError(f"load_state raised {type(exc).__name__} (not StateError) for "
+                             f"a state with {what}: {exc}") from exc
+    raise AssertionError(f"load_state accepted a state with {what}")
+
+
+def check_state(learner: Learner, stream: Stream) -> None:
+    """A learner that supports saving resumes bit for bit from its state, through JSON and
+    ``.npy``, and refuses bad states (module docstring)."""
+    x, u = stream
+    half = u.shape[0] // 2
+    original = learner.clone()
+    try:
+        empty = original.state_dict()
+    except StateError:
+        return  # saving is optional
+    for start, state in ((0, empty), (half, None)):
+        if state is None:
+            _learn(original, stream, 0, half)
+            state = original.state_dict()
+        restored = learner.clone()
+        restored.load_state(_through_files(state))
+        assert _same_snapshot(restored.rule_base(), original.rule_base()), (
+            f"the learner loaded from its state after {start} samples has another rule base")
+        twin = pickle.loads(pickle.dumps(original))
+        assert _same_predictions(_learn(restored, stream, start), _learn(twin, stream, start)), (
+            f"the learner loaded from its state after {start} samples continues differently")
+        assert _same_snapshot(restored.rule_base(), twin.rule_base()), (
+            f"the learner loaded from its state after {start} samples ends differently")
+    try:
+        original.load_state(state)
+    except StateError:
+        pass
+    else:
+        raise AssertionError("load_state accepted a learner that has learnt already")
+    _refused(learner, {**state, "unexpected": 1}, "an extra entry 'unexpected'")
+    for key, value in state.items():
+        _refused(learner, {k: v for k, v in state.items() if k != key}, f"no entry {key!r}")
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            _refused(learner, {**state, key: -1}, f"{key} = -1")
+        if not isinstance(value, np.ndarray) or value.size == 0:
+            continue
+        bad = value.copy()
+        bad.flat[-1] = np.nan if bad.dtype.kind == "f" else -1
+        _refused(learner, {**state, key: bad}, f"{'NaN' if bad.dtype.kind == 'f' else '-1'} in "
+                 f"{key!r}")
+        _refused(learner, {**state, key: value[:-1]}, f"{key!r} one row short")
+
+
 def check_repr(learner: Learner, stream: Stream) -> None:
     """``repr`` works and names the class."""
     text = repr(learner)
@@ -368,7 +448,7 @@ def check_repr(learner: Learner, stream: Stream) -> None:
 _CHECKS = (
     check_unfitted, check_shapes, check_deterministic, check_clone, check_no_input_mutation,
     check_invalid_input, check_snapshot_read_only, check_snapshot_consistent, check_pickle,
-    check_repr,
+    check_state, check_repr,
 )
 
 
