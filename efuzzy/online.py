@@ -33,6 +33,10 @@ log and is never counted as certified (:func:`efuzzy.simulate`'s metrics). Deadl
 :attr:`OnlineController.step_time` is the wall time of the last step (learn, design,
 control, predict): the latency of the online step. It is kept out of the log, which stays
 the same, bit for bit, for the same inputs.
+
+Saving (:meth:`OnlineController.save`, :meth:`OnlineController.load`, :mod:`efuzzy.persist`):
+the learner's state, the certified gains and the law's settings, as versioned JSON plus an
+``.npz``; the loaded controller's next step is the uninterrupted one's, bit for bit.
 """
 
 from __future__ import annotations

@@ -28,12 +28,13 @@ efuzzy.load_policy(path)`` pulls in neither cvxpy, clarabel, scipy, pandas, matp
 python-control, so the certified controller can run on a small machine.
 
 The ``law`` section (format of :mod:`efuzzy.state`): JSON ``law = {n_states, n_inputs,
-rules, estimate, fallback, unexplored, tracking, membership: {family, scalars...},
-reference}`` and the arrays ``law.a0`` (c, n), ``law.A`` (c, n, n), ``law.B`` (c, n, m),
-``law.revision`` (c,), ``law.membership.<field>``, ``law.gains.K`` (r, m, n),
-``law.gains.u0`` (r, m), ``law.gains.revision`` (r,) (-1: no gains), ``law.gains.margin``
-(r,), ``law.gains.input_bound`` (r,), ``law.setpoint`` (n,), ``law.input_limits`` (m, 2)
-(when given) and ``law.reference.<field>``.
+rule_base: {rules, n_states, n_inputs, estimate, membership: {family, scalars...}},
+fallback, unexplored, tracking, reference}`` and the arrays ``law.a0`` (c, n), ``law.A``
+(c, n, n), ``law.B`` (c, n, m), ``law.revision`` (c,), ``law.membership.<field>``,
+``law.gains.K`` (r, m, n), ``law.gains.u0`` (r, m), ``law.gains.revision`` (r,) (-1: no
+gains), ``law.gains.margin`` (r,), ``law.gains.input_bound`` (r,), ``law.setpoint`` (n,),
+``law.input_limits`` (m, 2) (when given) and ``law.reference.<field>``. ``n_states`` and
+``n_inputs`` are the controller's; the rule base has the same once it has rules.
 """
 
 from __future__ import annotations
