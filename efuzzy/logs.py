@@ -74,7 +74,7 @@ class LogResult:
         (transitions the learner refused, with ``on_invalid="skip"``) and ``predictions``
         (scored).
     controller : the :class:`~efuzzy.online.OnlineController` holding the learnt learner
-        (what ``out/state`` holds).
+        (what ``out/state`` holds), at the step after the log's last row.
     rule_base : the learner's snapshot after the last row.
     rules : (rows,) the learner's rule count after each row (-1 for a row left out).
     files : the files written (with ``out``).
@@ -265,9 +265,8 @@ def learn_log(
                 if on_invalid == "raise":
                     raise ValidationError(
                         f"log row {row} (counting from 0; k = {int(k[row])}): the learner "
-                        f"refused the "
-                        f"transition into it: {exc}. It had learnt {learnt} transitions from "
-                        f"the rows before; nothing was written") from None
+                        f"refused the transition into it: {exc}. It had learnt {learnt} "
+                        "transitions from the rows before; nothing was written") from None
                 rejected += 1
         rules[row] = model.n_rules
         nxt = rows[pos + 1] if pos + 1 < rows.size else None
@@ -276,9 +275,8 @@ def learn_log(
             if estimate is not None:  # eq. (rmsee), summed in row order
                 total += float(np.linalg.norm(X[nxt] - (estimate + origin)))
                 scored += 1
-    if rows.size:
-        ctl.k = int(k[rows[-1]]) + 1
-    ctl.skipped = len(frame) - rows.size
+    if rows.size:  # the controller goes on at the step after the last row
+        ctl.k = max(int(k[rows[-1]]) + 1, 0)
     metrics: dict[str, Any] = {
         "rules": int(model.n_rules), "rmse": total / scored if scored else math.nan,
         "rows": len(frame), "skipped": int(len(frame) - rows.size),

@@ -202,3 +202,12 @@ def test_the_learn_command(tmp_path, capsys):
     assert main(["learn", str(tmp_path / "log.csv"), "--out", str(tmp_path / "o3"),
                  "--param", "rho"]) == 2
     assert "--param must be KEY=VALUE" in capsys.readouterr().err
+
+
+def test_a_log_numbered_from_anywhere_saves_a_state_that_loads(tmp_path):
+    log = _log(40).assign(k=lambda f: f["k"] - 60)  # k = -60 .. -20
+    log = pd.concat([log.iloc[:1]] * 5 + [log], ignore_index=True)  # duplicates of the first
+    result = efuzzy.learn_log(log, on_invalid="skip", out=tmp_path / "out")
+    assert result.metrics["skipped"] == 5
+    loaded = OnlineController.load(tmp_path / "out" / "state")
+    assert loaded.k == 0 and loaded.learner.rule_base().equals(result.rule_base)

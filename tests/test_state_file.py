@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import efuzzy
 from efuzzy import OnlineController
@@ -308,3 +310,32 @@ def test_a_reader_never_deletes_and_a_state_json_path_is_accepted(saved):
     manifest, arrays = read_state(saved / STATE_FILE)
     assert manifest["kind"] == "online-controller" and arrays
     assert sorted(p.name for p in saved.iterdir()) == files
+
+
+@pytest.mark.fuzz
+@settings(max_examples=40, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(which=st.sampled_from([STATE_FILE, "arrays"]), where=st.floats(0.0, 1.0),
+       value=st.integers(0, 255), cut=st.booleans())
+def test_any_damaged_byte_is_refused_or_changes_nothing(saved, tmp_path, which, where, value,
+                                                         cut):
+    """Overwrite one byte of either file, or cut the file there: the state is refused with a
+    StateError, or (a byte of the manifest's layout) loads as the very same state."""
+    state = tmp_path / f"s-{which}-{where}-{value}-{cut}"
+    shutil.copytree(saved, state)
+    path = state / STATE_FILE if which == STATE_FILE else _arrays_file(state)
+    data = bytearray(path.read_bytes())
+    at = min(int(where * len(data)), len(data) - 1)
+    if cut:
+        del data[at:]
+    else:
+        data[at] = value
+    path.write_bytes(bytes(data))
+    try:
+        manifest, arrays = read_state(state)
+    except StateError:
+        return
+    original, kept = read_state(saved)
+    assert manifest == original
+    assert arrays.keys() == kept.keys() and all(
+        arrays[k].tobytes() == kept[k].tobytes() for k in kept)
