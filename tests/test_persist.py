@@ -30,18 +30,18 @@ CONFIGS = {
     "ssfbem-fuzzy-lyapunov-limits": (
         ("ss-fbem", {"rho": 0.3, "rls_update": "active"}), "fuzzy-lyapunov", "clarabel-direct",
         {"input_limits": [(-1.5, 1.5)]}),
-    "ssfbem-lqr-setpoint-keep": (
+    "ssfbem-fuzzy-lyapunov-setpoint-keep": (
         ("ss-fbem", {"rho": 0.25, "coordinates": "minmax", "bounds": [[-1.5, 1.5], [-0.5, 0.5]]}),
-        "lqr", None, {"setpoint": [0.63135, 0.18941], "fallback": "keep"}),
+        "fuzzy-lyapunov", None, {"setpoint": [0.63135, 0.18941], "fallback": "keep"}),
     "rls-affine-lqr": (("rls-affine", {"forgetting": 0.95}), "lqr", None, {}),
     "ets-common-p": (("ets", {"radius": 0.4}), "common-p", "clarabel-direct",
                      {"unexplored": "zero"}),
     "ssfbem-sinusoid-shift": (
-        ("ss-fbem", {"rho": 0.3}), "lqr", None,
+        ("ss-fbem", {"rho": 0.3}), "fuzzy-lyapunov", None,
         {"reference": Sinusoid([0.2, 0.06], [0.1, 0.03], 40.0, [0.0, 1.0]),
          "tracking": "shift"}),
     "ssfbem-sinusoid-feedforward": (
-        ("ss-fbem", {"rho": 0.3}), "lqr", None,
+        ("ss-fbem", {"rho": 0.3}), "fuzzy-lyapunov", None,
         {"reference": Sinusoid([0.2, 0.06], [0.1, 0.03], 40.0, [0.0, 1.0])}),
 }
 ON = 500

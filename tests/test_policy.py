@@ -20,15 +20,15 @@ LAWS = {
         ("ss-fbem", {"rho": 0.3, "rls_update": "active"}), "fuzzy-lyapunov",
         {"input_limits": [(-0.4, 0.4)], "fallback": "relax"}),
     "box granules, keep, setpoint, zero outside": (
-        ("ss-fbem", {"rho": 0.2}), "lqr",
+        ("ss-fbem", {"rho": 0.2}), "fuzzy-lyapunov",
         {"fallback": "keep", "setpoint": [0.63135, 0.18941], "unexplored": "zero"}),
-    "gaussian clusters": (("ets", {"radius": 0.4}), "lqr", {}),
+    "gaussian clusters": (("ets", {"radius": 0.4}), "common-p", {}),
     "one global rule": (("rls-affine", {}), "lqr", {"input_limits": [(-1.0, 1.0)]}),
     "tracking, feedforward": (
-        ("ss-fbem", {"rho": 0.3}), "lqr",
+        ("ss-fbem", {"rho": 0.3}), "fuzzy-lyapunov",
         {"reference": Sinusoid([0.2, 0.06], [0.1, 0.03], 40.0, [0.0, 1.0])}),
     "tracking, shift": (
-        ("ss-fbem", {"rho": 0.3}), "lqr",
+        ("ss-fbem", {"rho": 0.3}), "fuzzy-lyapunov",
         {"reference": Sinusoid([0.2, 0.06], [0.1, 0.03], 40.0, [0.0, 1.0]),
          "tracking": "shift"}),
 }
