@@ -33,10 +33,15 @@ class SimulationResult:
         parts ``u_lin1..``, ``rules``, ``active``, ``design`` (``off``, ``skipped`` or the
         controller's step status), ``design_message`` (why a design failed), ``margin``,
         ``solve_time``, ``input_bound``, ``skipped``, one-step estimates ``xhat1..`` of
-        ``x(k+1)``, ``r1..`` (with a reference), ``saturated`` and ``deadline_missed``.
+        ``x(k+1)``, ``r1..`` (with a reference), ``saturated``, ``deadline_missed`` and the
+        learner's change detections ``detections``, ``detection_rules``,
+        ``detection_statistic`` (:mod:`efuzzy.change`).
     metrics : ``rules``, ``rmse``, ``settling_steps``, ``energy``, ``max_abs_u``,
-        ``max_abs_u_linear``, ``certified_fraction``, design counters, ``saturated_steps``
-        and ``deadline_misses``.
+        ``max_abs_u_linear``, ``certified_fraction``, design counters, ``saturated_steps``,
+        ``deadline_misses``, ``detections`` (every change detection of the run) and
+        ``first_detection`` (the step of the first; None without one); with ``change_at``
+        also ``recovery_steps``, ``detection_delay`` and ``detections_before_change``
+        (:func:`simulate`).
     loop : the :class:`~efuzzy.loop.ClosedLoop` at the end of the run (``loop.online`` is
         its :class:`~efuzzy.online.OnlineController`).
     history_path : the file the trajectory was streamed to (``history=PATH``), or None.
@@ -68,6 +73,10 @@ def _metrics(
         "rmse": M.rmse(X[1:][ok], xhat[ok]) if ok.any() else float("nan"),
         "skipped": int(traj["skipped"].sum()),
     }
+    hits = traj["detections"].to_numpy()
+    first = np.flatnonzero(hits)
+    out["detections"] = int(hits.sum())
+    out["first_detection"] = int(traj["k"].iloc[first[0]]) if first.size else None
     window = slice(k_on, k_off)
     status = traj["design"].iloc[window]
     attempted = status.isin(["certified", "relaxed", "failed"])
@@ -111,6 +120,20 @@ def _metrics(
     return out
 
 
+def _change_metrics(traj: pd.DataFrame, settled: int | None, k_on: int,
+                    change_at: int) -> dict[str, Any]:
+    """``recovery_steps``, ``detection_delay`` and ``detections_before_change`` of a run whose
+    plant changes at ``change_at`` (see :func:`simulate`)."""
+    k = traj["k"].to_numpy()
+    hits = traj["detections"].to_numpy()
+    after = k[(hits > 0) & (k >= change_at)]
+    return {
+        "recovery_steps": None if settled is None else max(0, k_on + settled - change_at),
+        "detection_delay": int(after[0] - change_at) if after.size else None,
+        "detections_before_change": int(hits[k < change_at].sum()),
+    }
+
+
 def simulate(
     plant: Any,
     learner: Any,
@@ -134,6 +157,7 @@ def simulate(
     deadline: float | None = None,
     history: bool | str | os.PathLike = True,
     chunk_rows: int = 65_536,
+    change_at: int | None = None,
 ) -> SimulationResult:
     """Run the evolving closed loop of Fig. 1 and measure it.
 
@@ -171,6 +195,13 @@ def simulate(
     history : True keeps the trajectory in memory; a ``.parquet`` or ``.csv`` path also
         streams it there as the run goes, in chunks of ``chunk_rows`` rows
         (``history_path``).
+    change_at : the step ``0 <= change_at < steps`` at which the plant changes (a fault
+        scenario; None: it does not). It adds three metrics counted from that step:
+        ``recovery_steps`` (steps from ``change_at`` until the state re-enters and holds the
+        band to ``k_off``, i.e. ``k_on + settling_steps - change_at``, 0 if it never left
+        it; None if it does not hold it at ``k_off - 1``), ``detection_delay`` (the first
+        change detection at or after ``change_at``, minus ``change_at``; None without one)
+        and ``detections_before_change`` (detections before the change: false alarms).
 
     Returns
     -------
@@ -187,6 +218,8 @@ def simulate(
     """
     steps = check_int("steps", steps, 1)
     window = check_window(control, steps)
+    if change_at is not None:
+        change_at = check_int("change_at", change_at, 0, steps - 1)
     path = history_target(history)
     if path is False:
         raise ValidationError("history=False: simulate measures the run from its trajectory; "
@@ -229,5 +262,8 @@ def simulate(
         metrics.update(settling_steps=None, energy=float("inf"), final_error=float("inf"))
         if loop.reference is not None:
             metrics.update(tracking_error=float("nan"), tracking_error_max=float("nan"))
+    if change_at is not None:
+        metrics.update(_change_metrics(traj, metrics.get("settling_steps"), window[0],
+                                       change_at))
     return SimulationResult(traj, metrics, loop, path or None)
 

@@ -484,8 +484,14 @@ class StateReader:
             raise self.fail(key, f"must be >= {low}, got {value.min().item()!r}")
         return np.array(value, dtype=dtype, copy=True)
 
-    def covariances(self, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
-        """A stack of symmetric positive definite matrices (Cholesky factorisable)."""
+    def covariances(self, key: str, shape: tuple[int | None, ...], held: int = 0
+                    ) -> np.ndarray:
+        """A stack of symmetric positive definite matrices (Cholesky factorisable).
+
+        With ``held > 0`` a matrix may instead have its last ``held`` rows and columns
+        exactly zero (a block of parameters that RLS holds exactly); its leading block must
+        then be positive definite.
+        """
         P = self.array(key, shape)
         if P.shape[0] == 0:
             return P
@@ -496,6 +502,8 @@ class StateReader:
             raise self.fail(key, f"must hold symmetric matrices; matrix {int(bad[0])} is not "
                             f"(|P - P^T| = {asym[bad[0]]:.3g})")
         for i, matrix in enumerate(P):
+            if held and not (matrix[-held:].any() or matrix[:, -held:].any()):
+                matrix = matrix[:-held, :-held]
             try:
                 np.linalg.cholesky(matrix)
             except np.linalg.LinAlgError:

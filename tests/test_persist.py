@@ -90,6 +90,40 @@ def test_a_loaded_controller_gives_the_uninterrupted_inputs_bit_for_bit(config, 
         whole.log.iloc[save_at:].reset_index(drop=True).drop(columns=timing), check_exact=True)
 
 
+GAIN_FAULT = {"input_gain": [[560, 1.0], [560, 0.6]]}  # the actuator loses 40% at k = 560
+
+
+def _fault_run(ctl: OnlineController, x: np.ndarray, start: int, stop: int):
+    plant, inputs = efuzzy.make("plant", "henon-tv", **GAIN_FAULT), []
+    for k in range(start, stop):
+        inputs.append(ctl.step(x, control=k >= ON))
+        x = plant.step(k, x, inputs[-1])
+    return x, inputs
+
+
+@pytest.mark.parametrize("save_at", [555, 563, 600])
+def test_a_controller_resumes_bit_for_bit_through_detected_changes(save_at, tmp_path):
+    """With change detection and the adaptive input model on (the defaults): saved before
+    the fault, between its detections, and once B^i is learnt in the re-opened rules."""
+    def controller():
+        return OnlineController(SSFBeM(rho=0.3, rls_update="active"), "fuzzy-lyapunov")
+
+    whole = controller()
+    x, _ = _fault_run(whole, Henon().x0, 0, save_at)
+    _, expected = _fault_run(whole, x, save_at, 640)
+    first = controller()
+    x, _ = _fault_run(first, Henon().x0, 0, save_at)
+    first.save(tmp_path / "state")
+    loaded = OnlineController.load(tmp_path / "state")
+    _, inputs = _fault_run(loaded, x, save_at, 640)
+    assert _same(inputs, expected)
+    after = whole.log.iloc[save_at:].reset_index(drop=True)
+    assert loaded.learner.n_changes == whole.learner.n_changes > 0
+    assert (after["detections"].sum() > 0) == (save_at < 564)
+    pd.testing.assert_frame_equal(loaded.log.drop(columns=["solve_time"]),
+                                  after.drop(columns=["solve_time"]), check_exact=True)
+
+
 def test_a_controller_with_skipped_samples_resumes_with_its_held_input(tmp_path):
     def measured(k, x):  # sensor drop-outs, one of them right before the save
         return np.full(2, np.nan) if k in (509, 519, 539) else x

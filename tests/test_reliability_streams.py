@@ -161,8 +161,9 @@ def test_history_streamed_to_disk_in_chunks_equals_the_in_memory_table(tmp_path,
     assert disk.metrics == memory.metrics
     if suffix == ".parquet":
         table = pd.read_parquet(path)
-    else:  # CSV has no empty string: the empty design messages come back as NaN
-        table = pd.read_csv(path, dtype={"design_message": str}).fillna({"design_message": ""})
+    else:  # CSV has no empty string: the empty texts come back as NaN
+        text = {"design_message": str, "detection_rules": str}
+        table = pd.read_csv(path, dtype=text).fillna(dict.fromkeys(text, ""))
     pd.testing.assert_frame_equal(table, memory.trajectory, check_dtype=suffix == ".parquet")
 
 

@@ -11,6 +11,11 @@ The paper leaves the consequent learning open (initial model and covariance, whi
 updates) and its text trains only ``i*`` while eq. (outest) blends all active rules. Each
 choice is a parameter; ``docs/notes/learner.md`` records the defaults, the alternatives and
 their measured Table 1 figures (``python -m benchmarks.learner_options``).
+
+Abrupt changes of a time-varying plant (``change_detection``, :mod:`efuzzy.change`): a
+sequential test on each trained rule's a-priori residual; a detection re-opens the covariance
+of every rule learning from that sample, and with ``input_model="adaptive"`` (default) lets
+those rules learn their input matrix from then on (``docs/notes/change-detection.md``).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import numpy as np
 
 from .. import granules
 from .._validation import all_finite, as_matrix, as_vector, check_choice, check_range
+from ..change import CHANGE_DETECTORS, ChangeEvent, make_detector
 from ..errors import StateError, ValidationError
 from ..learner import Learner
 from ..memberships import BoxGranules
@@ -38,7 +44,7 @@ ESTIMATES = ("winner", "blend")
 INIT_MODELS = ("inherit", "zero", "paper")
 INIT_COVARIANCES = ("inherit", "prior")
 RLS_PRIORS = ("local", "isotropic")
-INPUT_MODELS = ("known", "learned")
+INPUT_MODELS = ("known", "learned", "adaptive")
 _ONE = np.ones(1)
 _ONE.setflags(write=False)
 #: What :meth:`SSFBeM._evaluate` returns: similarities, active rules, their raw and normalised
@@ -57,13 +63,21 @@ class SSFBeM(Learner):
         (``rho`` above about 7.5e-154 for the defaults).
     input_matrix : (n, m) array or None
         Known input matrix ``B`` common to all rules (default ``[1, 0, ..., 0]^T`` for one
-        input, as in the paper; required with ``input_model="known"`` for more than one
-        input, which is refused rather than driven through its first input only). With
+        input, as in the paper; required with ``input_model="known"`` or ``"adaptive"`` for
+        more than one input, which is refused rather than driven through its first input
+        only). With
         ``input_model="learned"`` it is the initial guess of a new rule's
         ``B^i`` (which inherits its neighbour's otherwise); without it that guess is zero.
-    input_model : {"known", "learned"}
+    input_model : {"known", "learned", "adaptive"}
         ``"known"``: regress ``x(k+1) - B u(k)`` on ``phi = [1, x(k)]``; ``"learned"``:
-        regress ``x(k+1)`` on ``phi = [1, x(k), u(k)]`` so each rule learns its own ``B^i``.
+        regress ``x(k+1)`` on ``phi = [1, x(k), u(k)]`` so each rule learns its own ``B^i``;
+        ``"adaptive"``: ``"known"`` until the first change detected on a sample with
+        ``u(k) != 0`` (``change_detection``; where u = 0 the data say nothing about ``B``),
+        ``"learned"`` from then on, every existing rule starting from the known ``B`` -- held
+        exactly (zero covariance) until a detection re-opens the rule, whose ``B^i`` then
+        learns with the rest of its model; a rule created later starts from its neighbour's
+        model (or the known ``B``) with the full prior. Without a detection it is
+        ``"known"``, bit for bit.
     coordinates : {"raw", "minmax"}
         Granulate raw states, or states min-max scaled to [0, 1] with ``bounds``.
     bounds : (n, 2) array or None
@@ -99,13 +113,20 @@ class SSFBeM(Learner):
         RLS forgetting factor (1 = no forgetting). A rule's covariance is divided by the
         factor only while its trace stays below the trace of its initial covariance, so a
         rule that sees unexciting data (e.g. a regulated state) cannot wind up.
+    change_detection : {"off", "cusum", "page-hinkley", "adwin", "kswin"}
+        Sequential test on the a-priori residuals of the rules RLS updates
+        (:mod:`efuzzy.change`). When it fires for one of them, every rule learning from that
+        sample re-opens its model before the RLS step: its covariance gets the prior of a
+        rule created at the sample, ``P += P0(x(k), u(k))`` (a random-walk step at the point
+        where the change shows), and its test restarts. The detections are
+        :attr:`changes` (of the last sample) and :attr:`n_changes` (all).
     """
 
     def __init__(
         self,
         rho: float = 0.3,
         input_matrix: Any = None,
-        input_model: str = "known",
+        input_model: str = "adaptive",
         coordinates: str = "raw",
         bounds: Any = None,
         estimate: str = "winner",
@@ -115,6 +136,7 @@ class SSFBeM(Learner):
         rls_prior: str = "local",
         rls_covariance: float = 100.0,
         forgetting: float = 1.0,
+        change_detection: str = "cusum",
     ) -> None:
         self.rho = check_range("rho", rho, 0.0, 1.0, low_open=True, high_open=True)
         self.input_model = check_choice("input_model", input_model, INPUT_MODELS)
@@ -134,6 +156,9 @@ class SSFBeM(Learner):
         self.rls_prior = check_choice("rls_prior", rls_prior, RLS_PRIORS)
         self.rls_covariance = check_range("rls_covariance", rls_covariance, 0.0, low_open=True)
         self.forgetting = check_range("forgetting", forgetting, 0.0, 1.0, low_open=True)
+        self.change_detection = check_choice(
+            "change_detection", change_detection, CHANGE_DETECTORS
+        )
         self.input_matrix = None if input_matrix is None else as_matrix(
             "input_matrix", input_matrix, (None, None)
         )
@@ -167,6 +192,9 @@ class SSFBeM(Learner):
         self._c = 0
         self.n_created = 0
         self.n_samples = 0
+        self.n_changes = 0
+        self._changes: tuple[ChangeEvent, ...] = ()
+        self._detector = make_detector(self.change_detection)
         self._memo: tuple[bytes, _Evaluation] | None = None
 
     def _check_prior_scale(self) -> None:
@@ -200,17 +228,14 @@ class SSFBeM(Learner):
     def _allocate(self, n: int, m: int) -> None:
         """Fix the dimensions from the first sample (validated by :meth:`_check`)."""
         self._n, self._m = n, m
-        if self.input_matrix is not None:
-            self._B = self.input_matrix.copy()
-        else:
-            self._B = np.zeros((n, m))
-            self._B[0, 0] = 1.0
+        self._B = self._known_input_matrix(n, m)
         if self.coordinates == "minmax":
             self._offset = self.bounds[:, 0].copy()
             self._scale = self.bounds[:, 1] - self.bounds[:, 0]
         else:
             self._offset, self._scale = np.zeros(n), np.ones(n)
-        self._p = 1 + n + (m if self.input_model == "learned" else 0)
+        self._learn_input = self.input_model == "learned"
+        self._p = 1 + n + (m if self._learn_input else 0)
         cap = 16
         self._lower = np.zeros((cap, n))
         self._upper = np.zeros((cap, n))
@@ -218,10 +243,24 @@ class SSFBeM(Learner):
         self._P = np.zeros((cap, self._p, self._p))
         self._trace0 = np.zeros(cap)  # trace of each rule's initial covariance (windup cap)
         self._rev = np.zeros(cap, dtype=np.int64)
+        # the change detector's per-rule statistics (efuzzy.change): reference-level samples
+        # and sum of squared residuals, and the test statistic (CUSUM g)
+        self._ref_count = np.zeros(cap, dtype=np.int64)
+        self._ref_sumsq = np.zeros(cap)
+        self._change_stat = np.zeros(cap)
+
+    def _known_input_matrix(self, n: int, m: int) -> np.ndarray:
+        """The known ``B``: ``input_matrix``, or ``[1, 0, ..., 0]^T`` as in the paper."""
+        if self.input_matrix is not None:
+            return self.input_matrix.copy()
+        B = np.zeros((n, m))
+        B[0, 0] = 1.0
+        return B
 
     def _grow(self) -> None:
         cap = 2 * self._lower.shape[0]
-        for name in ("_lower", "_upper", "_theta", "_P", "_trace0", "_rev"):
+        for name in ("_lower", "_upper", "_theta", "_P", "_trace0", "_rev", "_ref_count",
+                     "_ref_sumsq", "_change_stat"):
             old = getattr(self, name)
             new = np.zeros((cap,) + old.shape[1:], dtype=old.dtype)
             new[: self._c] = old[: self._c]
@@ -267,12 +306,12 @@ class SSFBeM(Learner):
 
     # --------------------------------------------------------------- helpers
     def _regressor(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        if self.input_model == "learned":
+        if self._learn_input:
             return np.concatenate((_ONE, x, u))
         return np.concatenate((_ONE, x))
 
     def _target(self, u: np.ndarray, x_next: np.ndarray) -> np.ndarray:
-        return x_next if self.input_model == "learned" else x_next - self._B @ u
+        return x_next if self._learn_input else x_next - self._B @ u
 
     def _granulate(self, x: np.ndarray) -> np.ndarray:
         return x if self.coordinates == "raw" else (x - self._offset) / self._scale
@@ -332,7 +371,7 @@ class SSFBeM(Learner):
             y = w @ (phi @ self._theta.take(idx, 0))
         else:
             y = phi @ self._theta[winner]
-        return y if self.input_model == "learned" else y + self._B @ u
+        return y if self._learn_input else y + self._B @ u
 
     def n_active(self, x: Any) -> int:
         """Number of rules active at ``x`` (``mu^ir > 0``), ``rule_base().active(x).size``.
@@ -382,6 +421,19 @@ class SSFBeM(Learner):
             else:  # take: the same rows as fancy indexing, at a third of its cost
                 theta, P = self._theta.take(idx, 0), self._P.take(idx, 0)
                 trace0 = self._trace0.take(idx)
+        outcome, widen = None, False
+        if active and self._detector is not None:
+            rules = idx if shared or self.rls_update == "active" else np.array([winner])
+            outcome = self._detector.test(rules, (target - phi @ theta) / self._scale,
+                                          self._ref_count, self._ref_sumsq, self._change_stat)
+            if outcome.any:  # re-open every rule learning from this sample
+                # B can only have shown a change in data where the input acts
+                widen = (self.input_model == "adaptive" and not self._learn_input
+                         and bool(np.any(u != 0.0)))
+                if widen:  # from now on B^i is a parameter, starting at the known B
+                    theta, P = _with_input_block(theta, P, self._B)
+                    phi, target = np.concatenate((_ONE, x, u)), x_next
+                P = P + self._prior(x, u, P.shape[-1])
         theta, P = self._rls(theta, P, trace0, phi, target, w, shared)
         if not math.isfinite(np.add.reduce(theta, None) + np.add.reduce(P, None)):
             if before is not None:
@@ -391,6 +443,9 @@ class SSFBeM(Learner):
                 f"the sample x={x.tolist()}, u={u.tolist()}, x_next={x_next.tolist()} is too "
                 "large for a finite RLS update; scale the data or the prior (rls_covariance)"
             )
+        if widen:
+            self._theta, self._P = _with_input_block(self._theta, self._P, self._B)
+            self._p, self._learn_input = self._theta.shape[1], True
         if active:
             lower, upper = self._lower[winner], self._upper[winner]
             np.minimum(lower, z, out=lower)
@@ -399,6 +454,14 @@ class SSFBeM(Learner):
             self._rev[idx] += 1
         else:
             self._append(z, theta[0], P[0], trace0[0])
+        self._changes = ()
+        if outcome is not None:
+            fired = outcome.any
+            self._detector.commit(outcome, self._ref_count, self._ref_sumsq, self._change_stat,
+                                  restart=fired)
+            if fired:
+                self._changes = outcome.events(self.n_samples)
+                self.n_changes += len(self._changes)
         self._memo = None  # the granules changed
         self.n_samples += 1
 
@@ -415,7 +478,9 @@ class SSFBeM(Learner):
             if self.init_model == "paper":
                 safe = np.where(x != 0.0, x, 1.0)
                 theta[0] = np.where(x != 0.0, target / safe, target)
-            if self.input_model == "learned" and self.input_matrix is not None:
+            if self._learn_input and self.input_model == "adaptive":
+                theta[1 + self._n :] = self._B.T  # the known B, the prior guess of B^i
+            elif self._learn_input and self.input_matrix is not None:
                 theta[1 + self._n :] = self.input_matrix.T  # prior guess of B^i
         if self.init_covariance == "inherit" and nearest is not None:
             prior = prior + self._P[nearest]
@@ -435,9 +500,10 @@ class SSFBeM(Learner):
         self._c = c + 1
         self.n_created += 1
 
-    def _prior(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Prior covariance ``P0`` of a rule created at ``(x, u)`` (``rls_prior``)."""
-        p, n = self._p, self._n
+    def _prior(self, x: np.ndarray, u: np.ndarray, p: int | None = None) -> np.ndarray:
+        """Prior covariance ``P0`` of a rule created at ``(x, u)`` (``rls_prior``), on a
+        regressor of length ``p`` (default: the learner's)."""
+        p, n = self._p if p is None else p, self._n
         if self.rls_prior == "isotropic":
             return self.rls_covariance * np.eye(p)
         # phi_local = M phi = [1, (x - x_c)/h, u - u_c]; P0 = delta M^T M
@@ -505,13 +571,18 @@ class SSFBeM(Learner):
         theta = self._theta[:c]
         a0 = theta[:, 0, :]
         A = theta[:, 1 : 1 + n, :].transpose(0, 2, 1)
-        if self.input_model == "learned":
+        if self._learn_input:
             B = theta[:, 1 + n :, :].transpose(0, 2, 1)
         else:
             B = np.repeat(self._B[None], c, axis=0)
         boxes = BoxGranules(self._lower[:c], self._upper[:c], self.rho, self._offset,
                             self._scale)
         return RuleBase(a0, A, B, self._rev[:c], boxes, self.estimate)
+
+    @property
+    def changes(self) -> tuple[ChangeEvent, ...]:
+        """Detections of the last :meth:`learn_one` (empty if none; ``change_detection``)."""
+        return self._changes
 
     def covariances(self) -> np.ndarray:
         """(c, p, p) copy of the RLS covariance matrices (for diagnostics and tests)."""
@@ -522,27 +593,59 @@ class SSFBeM(Learner):
         """Everything learnt (:meth:`efuzzy.learner.Learner.state_dict`).
 
         ``n``, ``m`` (None before the first sample), ``rules`` (``c``), ``n_created``,
-        ``n_samples``; once the dimensions are fixed, the arrays
+        ``n_samples``, ``n_changes``; once the dimensions are fixed, the arrays
         ``lower``, ``upper`` (c, n) granule supports in granulation coordinates, ``theta``
         (c, p, n) local models, ``P`` (c, p, p) RLS covariances, ``trace0`` (c,) traces of
-        the initial covariances (the windup guard) and ``revision`` (c,). The input matrix
-        and the granulation map follow from the parameters.
+        the initial covariances (the windup guard) and ``revision`` (c,). With
+        ``input_model="adaptive"``, ``input_learned``: whether a detection has made ``B^i``
+        part of the regression (``p = 1 + n + m``; a rule not re-opened since holds ``B``
+        exactly: zero rows and columns of ``P``). With a change detector, its per-rule
+        statistics (:mod:`efuzzy.change`) ``detector_count`` (c,), ``detector_sumsq`` (c,),
+        ``detector_statistic`` (c,) and ``changes``, the ``[rule, statistic]`` pairs the
+        last sample detected. The input matrix and the granulation map follow from the
+        parameters.
+
+        Raises
+        ------
+        StateError
+            With a River detector (``change_detection`` other than ``"cusum"`` or
+            ``"off"``): its per-rule state is River objects, which have no portable form.
         """
+        self._saveable_detector()
         state: dict[str, Any] = {"n": self._n, "m": self._m, "rules": self._c,
-                                 "n_created": self.n_created, "n_samples": self.n_samples}
-        if self._n is not None:
-            c = self._c
-            for key, name in (("lower", "_lower"), ("upper", "_upper"), ("theta", "_theta"),
-                              ("P", "_P"), ("trace0", "_trace0"), ("revision", "_rev")):
+                                 "n_created": self.n_created, "n_samples": self.n_samples,
+                                 "n_changes": self.n_changes}
+        if self._n is None:
+            return state
+        c = self._c
+        for key, name in (("lower", "_lower"), ("upper", "_upper"), ("theta", "_theta"),
+                          ("P", "_P"), ("trace0", "_trace0"), ("revision", "_rev")):
+            state[key] = getattr(self, name)[:c].copy()
+        if self.input_model == "adaptive":
+            state["input_learned"] = self._learn_input
+        if self._detector is not None:
+            for key, name in _DETECTOR_ARRAYS:
                 state[key] = getattr(self, name)[:c].copy()
+            state["changes"] = [[e.rule, e.statistic] for e in self._changes]
         return state
+
+    def _saveable_detector(self) -> None:
+        if self.change_detection not in ("cusum", "off"):
+            raise StateError(
+                f"SSFBeM with change_detection={self.change_detection!r} cannot save or load "
+                "its state: that detector's per-rule state is River objects, which have no "
+                "portable (non-pickle) form; use change_detection='cusum' or 'off'")
 
     def load_state(self, state: Any) -> None:
         """Restore :meth:`state_dict` into this unfitted learner, checked: dimensions that
         agree with ``input_matrix`` and ``bounds``, granules with ``lower <= upper`` no
-        wider than ``rho``, finite models, symmetric positive definite covariances,
-        positive initial traces, non-negative revisions and consistent counters
-        (``rules <= n_created <= n_samples``). On a problem the learner is unchanged."""
+        wider than ``rho``, finite models, symmetric positive definite covariances (or, for
+        a rule holding the known ``B`` under ``input_model="adaptive"``, exactly zero input
+        rows and columns and the known ``B`` in its model), positive initial traces,
+        non-negative revisions, finite non-negative detector statistics and consistent
+        counters (``rules <= n_created <= n_samples``). On a problem the learner is
+        unchanged."""
+        self._saveable_detector()
         r = StateReader(state, "SSFBeM state")
         if self._n is not None or self.n_samples:
             raise StateError("SSFBeM.load_state needs an unfitted learner; this one has "
@@ -551,8 +654,11 @@ class SSFBeM(Learner):
         samples = r.int("n_samples")
         created = r.int("n_created", 0, samples)
         c = r.int("rules", 0, created)
+        changes = r.int("n_changes")
+        if self._detector is None and changes:
+            raise r.fail("n_changes", f"is {changes}, but change_detection='off' detects none")
         if n is None or m is None:
-            if (n, m, samples) != (None, None, 0):
+            if (n, m, samples, changes) != (None, None, 0, 0):
                 raise StateError(f"SSFBeM state: n and m are fixed by the first sample; got "
                                  f"n={n}, m={m} after {samples} samples")
             r.finish()
@@ -567,26 +673,58 @@ class SSFBeM(Learner):
             require_input_matrix(m, self.input_matrix, self.input_model)
         except ValidationError as exc:
             raise r.fail("m", f"is not possible with these parameters: {exc}") from None
-        p = 1 + n + (m if self.input_model == "learned" else 0)
+        learned = self.input_model == "learned"
+        if self.input_model == "adaptive":
+            learned = r.value("input_learned")
+            if not isinstance(learned, bool):
+                raise r.fail("input_learned", f"must be true or false, got {learned!r}")
+        held = m if self.input_model == "adaptive" else 0
+        p = 1 + n + (m if learned else 0)
         lower, upper = r.array("lower", (c, n)), r.array("upper", (c, n))
         if np.any(lower > upper):
             raise r.fail("upper", "must be >= lower in every rule and state")
         if np.any(upper - lower > self.rho):
             raise r.fail("upper", f"holds a granule wider than rho = {self.rho!r}")
         theta = r.array("theta", (c, p, n))
-        P = r.covariances("P", (c, p, p))
+        P = r.covariances("P", (c, p, p), held if learned else 0)
+        if learned and held:  # a rule whose input block P holds exactly holds the known B
+            holding = ~(P[:, p - m :].any(axis=(1, 2)) | P[:, :, p - m :].any(axis=(1, 2)))
+            if np.any(theta[holding, p - m :] != self._known_input_matrix(n, m).T):
+                raise r.fail("theta", "holds an input matrix other than the known B in a rule "
+                             "whose covariance holds B exactly (zero input rows of P)")
         trace0 = r.array("trace0", (c,))
         if np.any(trace0 <= 0.0):
             raise r.fail("trace0", "must be positive")
         revision = r.array("revision", (c,), "i", low=0)
+        detector = {}
+        if self._detector is not None:
+            detector = {name: r.array(key, (c,), "i" if key == "detector_count" else "f",
+                                      low=0) for key, name in _DETECTOR_ARRAYS}
+            if np.any((detector["_ref_count"] == 0) & (detector["_ref_sumsq"] != 0.0)):
+                raise r.fail("detector_sumsq", "must be 0 for a rule whose detector_count is 0")
+            last = r.value("changes")
+            if not isinstance(last, list) or not all(
+                    isinstance(e, list) and len(e) == 2 and type(e[0]) is int
+                    and 0 <= e[0] < c and isinstance(e[1], float) and math.isfinite(e[1])
+                    for e in last):
+                raise r.fail("changes", f"must be a list of [rule, statistic] pairs with "
+                             f"0 <= rule < {c} and a finite statistic, got {last!r}")
         r.finish()
         self._allocate(n, m)
+        if learned and held:  # B^i joined the regression, as a detection did while learning
+            self._theta, self._P = _with_input_block(self._theta, self._P, self._B)
+            self._p, self._learn_input = p, True
         while self._lower.shape[0] < c:  # the capacity learning would have reached
             self._grow()
         for name, value in (("_lower", lower), ("_upper", upper), ("_theta", theta),
-                            ("_P", P), ("_trace0", trace0), ("_rev", revision)):
+                            ("_P", P), ("_trace0", trace0), ("_rev", revision),
+                            *detector.items()):
             getattr(self, name)[:c] = value
         self._c, self.n_created, self.n_samples = c, created, samples
+        self.n_changes = changes
+        if detector:
+            self._changes = tuple(ChangeEvent(samples - 1, rule, statistic)
+                                  for rule, statistic in last)
         self._memo = None
 
     @classmethod
@@ -599,3 +737,27 @@ class SSFBeM(Learner):
                "forgetting": 0.98}
         yield {"rho": 0.2, "input_model": "learned", "estimate": "blend"}
         yield {"rho": 0.3, "coordinates": "minmax", "bounds": [[-1.5, 1.5], [-0.5, 0.5]]}
+        yield {"rho": 0.3, "rls_update": "active", "input_model": "known",
+               "change_detection": "off"}
+
+
+#: The change detector's per-rule arrays: state entry, attribute.
+_DETECTOR_ARRAYS = (("detector_count", "_ref_count"), ("detector_sumsq", "_ref_sumsq"),
+                    ("detector_statistic", "_change_stat"))
+
+
+def _with_input_block(
+    theta: np.ndarray, P: np.ndarray, B: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Models ``(r, 1 + n, n)`` and covariances of the known-``B`` regression extended to the
+    learned one, ``phi = [1, x, u]``: the new rows of ``theta`` hold ``B^T`` and the new rows
+    and columns of ``P`` are zero, so RLS keeps ``B`` exactly until a covariance is
+    re-opened, and the model predicts what it predicted before."""
+    r, p, n = theta.shape
+    m = B.shape[1]
+    wide_theta = np.empty((r, p + m, n))
+    wide_theta[:, :p] = theta
+    wide_theta[:, p:] = B.T
+    wide_P = np.zeros((r, p + m, p + m))
+    wide_P[:, :p, :p] = P
+    return wide_theta, wide_P

@@ -265,11 +265,16 @@ def _fig_metric(data: FigureData, x: str, y: str, hue: str | None = None, where=
     return plots.metric_lines(rows, x, y, hue, title=title)
 
 
+def _first_run(data: FigureData, where) -> tuple[str, Mapping[str, Any]]:
+    """Key and experiment parameters of the first run matching ``where``."""
+    key = data.select(where).iloc[0]["key"]
+    return key, data.study.run(key).config["params"]
+
+
 def _control_run(data: FigureData, where) -> tuple[pd.DataFrame, tuple[int, int], Any]:
     """The trajectory of the first run matching ``where``, with that run's own control window
     and settling bands."""
-    key = data.select(where).iloc[0]["key"]
-    params = data.study.run(key).config["params"]
+    key, params = _first_run(data, where)
     return data.artifact(key, "trajectory"), tuple(params["control"]), params["bands"]
 
 
@@ -285,6 +290,12 @@ def _fig_control_phase(data: FigureData, where=None,
     return plots.control_phase(traj, window, title=title)
 
 
+def _fig_fault(data: FigureData, where=None, title: str = "Response to a change of the plant"):
+    traj, window, bands = _control_run(data, where)
+    change_at = _first_run(data, where)[1]["change_at"]
+    return plots.fault_response(traj, window, bands, change_at, title=title)
+
+
 #: The drawing function of each figure kind of :data:`efuzzy.study.spec.FIGURES`, called as
 #: ``func(data, **options)`` with the entry's options but ``kind`` and ``file``.
 FIGURE_KINDS: dict[str, Callable[..., Any]] = {
@@ -294,6 +305,7 @@ FIGURE_KINDS: dict[str, Callable[..., Any]] = {
     "metric": _fig_metric,
     "control-states": _fig_control_states,
     "control-phase": _fig_control_phase,
+    "fault-response": _fig_fault,
 }
 
 

@@ -78,6 +78,7 @@ FIGURES: dict[str, FigureSchema] = {
     "metric": FigureSchema(required=("x", "y"), optional=("hue", "where", "title")),
     "control-states": FigureSchema(artifacts=("trajectory",), params=("control",)),
     "control-phase": FigureSchema(artifacts=("trajectory",), params=("control",)),
+    "fault-response": FigureSchema(artifacts=("trajectory",), params=("control", "change_at")),
 }
 #: Options naming one column (all figure options but ``where`` are text).
 _COLUMN_OPTIONS = ("by", "hue", "x", "y")

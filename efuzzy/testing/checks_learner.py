@@ -19,8 +19,9 @@ What a learner promises, and the checks verify:
   not change it), is consistent with ``n_rules`` and with ``predict_one`` wherever a rule is
   active, its membership (of whatever family) passes its own invariants and gives
   normalised activations, and a rule whose ``revision`` did not change kept its local model;
-* saving is optional, but a learner whose ``state_dict`` does not raise
-  :class:`~efuzzy.errors.StateError` hands out numbers, strings and arrays only
+* saving is optional: a learner that does not support it refuses ``state_dict`` with a
+  :class:`~efuzzy.errors.StateError` naming its class; a learner whose ``state_dict`` does
+  not raise hands out numbers, strings and arrays only
   (:mod:`efuzzy.state`), and a fresh learner loading that state, unfitted or mid-stream,
   continues bit for bit; ``load_state`` refuses a fitted learner, and a state with a
   non-finite, negative, missing, truncated or extra entry.
@@ -404,8 +405,10 @@ def check_state(learner: Learner, stream: Stream) -> None:
     original = learner.clone()
     try:
         empty = original.state_dict()
-    except StateError:
-        return  # saving is optional
+    except StateError as exc:  # saving is optional, but a refusal says whose it is
+        assert type(learner).__name__ in str(exc), (
+            f"state_dict's refusal does not name the learner: {exc}")
+        return
     for start, state in ((0, empty), (half, None)):
         if state is None:
             _learn(original, stream, 0, half)
