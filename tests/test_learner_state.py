@@ -8,6 +8,7 @@ import pytest
 
 import efuzzy
 from efuzzy import registry
+from efuzzy.change import ChangeEvent
 from efuzzy.errors import StateError
 from efuzzy.learner import Learner
 from efuzzy.learners import ETS, SSFBeM
@@ -230,7 +231,7 @@ def _adaptive_state():
     (lambda s: s.update(detector_count=np.zeros(s["rules"], np.int64)),
      "detector_sumsq.*must be 0 for a rule whose detector_count is 0"),
     (lambda s: s.update(changes=[[s["rules"], 5.0]]), "changes.*0 <= rule < "),
-    (lambda s: s.update(changes=[[0, float("nan")]]), "changes.*finite statistic"),
+    (lambda s: s.update(changes=[[0, float("nan")]]), "changes.*statistic >= 0"),
     (lambda s: s.pop("detector_count"), "entry 'detector_count' is missing"),
 ], ids=["input_learned not bool", "held rule with another B", "held block coupled",
         "input block without input_learned", "negative sum of squares", "inf statistic",
@@ -270,3 +271,11 @@ def test_a_river_detector_refuses_to_save_and_to_load_saying_why(kind):
     with pytest.raises(StateError, match="River objects"):
         SSFBeM(rho=0.3, change_detection=kind).load_state(state)
     check_state(SSFBeM(rho=0.3, change_detection=kind), henon_stream(60))  # optional
+
+
+def test_an_infinite_detection_statistic_is_saved_and_loaded(tmp_path):
+    """A residual at a rule whose reference level is 0 has z = inf, and fires with g = inf."""
+    state = {**_adaptive_state(), "changes": [[2, float("inf")]]}
+    restored = SSFBeM(rho=0.3, rls_update="active")
+    restored.load_state(_through_disk(state, tmp_path / "s"))
+    assert restored.changes == (ChangeEvent(1560, 2, float("inf")),)

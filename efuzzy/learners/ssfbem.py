@@ -705,10 +705,10 @@ class SSFBeM(Learner):
             last = r.value("changes")
             if not isinstance(last, list) or not all(
                     isinstance(e, list) and len(e) == 2 and type(e[0]) is int
-                    and 0 <= e[0] < c and isinstance(e[1], float) and math.isfinite(e[1])
-                    for e in last):
+                    and 0 <= e[0] < c and isinstance(e[1], float) and e[1] >= 0.0
+                    for e in last):  # (inf: a residual where a rule's reference level is 0)
                 raise r.fail("changes", f"must be a list of [rule, statistic] pairs with "
-                             f"0 <= rule < {c} and a finite statistic, got {last!r}")
+                             f"0 <= rule < {c} and a statistic >= 0, got {last!r}")
         r.finish()
         self._allocate(n, m)
         if learned and held:  # B^i joined the regression, as a detection did while learning
