@@ -233,10 +233,11 @@ def _adaptive_state():
     (lambda s: s.update(changes=[[s["rules"], 5.0]]), "changes.*0 <= rule < "),
     (lambda s: s.update(changes=[[0, float("nan")]]), "changes.*statistic >= 0"),
     (lambda s: s.pop("detector_count"), "entry 'detector_count' is missing"),
+    (lambda s: s.update(n_changes=0, changes=[[0, 5.0]]), "changes.*more than n_changes = 0"),
 ], ids=["input_learned not bool", "held rule with another B", "held block coupled",
         "input block without input_learned", "negative sum of squares", "inf statistic",
         "sum without count", "change of a rule that does not exist", "NaN statistic",
-        "no detector_count"])
+        "no detector_count", "more detections than counted"])
 def test_a_bad_detector_or_adaptive_state_is_refused_naming_the_entry(change, match):
     state = _adaptive_state()
     change(state)

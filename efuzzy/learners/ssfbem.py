@@ -709,6 +709,9 @@ class SSFBeM(Learner):
                     for e in last):  # (inf: a residual where a rule's reference level is 0)
                 raise r.fail("changes", f"must be a list of [rule, statistic] pairs with "
                              f"0 <= rule < {c} and a statistic >= 0, got {last!r}")
+            if len(last) > changes:
+                raise r.fail("changes", f"holds {len(last)} detections, more than n_changes = "
+                             f"{changes}")
         r.finish()
         self._allocate(n, m)
         if learned and held:  # B^i joined the regression, as a detection did while learning
