@@ -29,9 +29,10 @@ import numpy as np
 from .. import granules
 from .._validation import all_finite, as_matrix, as_vector, check_choice, check_range
 from ..change import CHANGE_DETECTORS, ChangeEvent, make_detector
-from ..errors import ValidationError
+from ..errors import StateError, ValidationError
 from ..learner import Learner
 from ..memberships import BoxGranules
+from ..state import StateReader
 from ..types import RuleBase
 from ._common import require_input_matrix
 
@@ -227,11 +228,7 @@ class SSFBeM(Learner):
     def _allocate(self, n: int, m: int) -> None:
         """Fix the dimensions from the first sample (validated by :meth:`_check`)."""
         self._n, self._m = n, m
-        if self.input_matrix is not None:
-            self._B = self.input_matrix.copy()
-        else:
-            self._B = np.zeros((n, m))
-            self._B[0, 0] = 1.0
+        self._B = self._known_input_matrix(n, m)
         if self.coordinates == "minmax":
             self._offset = self.bounds[:, 0].copy()
             self._scale = self.bounds[:, 1] - self.bounds[:, 0]
@@ -251,6 +248,14 @@ class SSFBeM(Learner):
         self._ref_count = np.zeros(cap, dtype=np.int64)
         self._ref_sumsq = np.zeros(cap)
         self._change_stat = np.zeros(cap)
+
+    def _known_input_matrix(self, n: int, m: int) -> np.ndarray:
+        """The known ``B``: ``input_matrix``, or ``[1, 0, ..., 0]^T`` as in the paper."""
+        if self.input_matrix is not None:
+            return self.input_matrix.copy()
+        B = np.zeros((n, m))
+        B[0, 0] = 1.0
+        return B
 
     def _grow(self) -> None:
         cap = 2 * self._lower.shape[0]
@@ -594,6 +599,148 @@ class SSFBeM(Learner):
         """(c, p, p) copy of the RLS covariance matrices (for diagnostics and tests)."""
         return self._P[: self._c].copy()
 
+    # ------------------------------------------------------------------ saving
+    def state_dict(self) -> dict[str, Any]:
+        """Everything learnt (:meth:`efuzzy.learner.Learner.state_dict`).
+
+        ``n``, ``m`` (None before the first sample), ``rules`` (``c``), ``n_created``,
+        ``n_samples``, ``n_changes``; once the dimensions are fixed, the arrays
+        ``lower``, ``upper`` (c, n) granule supports in granulation coordinates, ``theta``
+        (c, p, n) local models, ``P`` (c, p, p) RLS covariances, ``trace0`` (c,) traces of
+        the initial covariances (the windup guard) and ``revision`` (c,). With
+        ``input_model="adaptive"``, ``input_learned``: whether a detection has made ``B^i``
+        part of the regression (``p = 1 + n + m``; a rule not re-opened since holds ``B``
+        exactly: zero rows and columns of ``P``). With a change detector, its per-rule
+        statistics (:mod:`efuzzy.change`) ``detector_count`` (c,), ``detector_sumsq`` (c,),
+        ``detector_statistic`` (c,) and ``changes``, the ``[rule, statistic]`` pairs the
+        last sample detected. The input matrix and the granulation map follow from the
+        parameters.
+
+        Raises
+        ------
+        StateError
+            With a River detector (``change_detection`` other than ``"cusum"`` or
+            ``"off"``): its per-rule state is River objects, which have no portable form.
+        """
+        self._saveable_detector()
+        state: dict[str, Any] = {"n": self._n, "m": self._m, "rules": self._c,
+                                 "n_created": self.n_created, "n_samples": self.n_samples,
+                                 "n_changes": self.n_changes}
+        if self._n is None:
+            return state
+        c = self._c
+        for key, name in (("lower", "_lower"), ("upper", "_upper"), ("theta", "_theta"),
+                          ("P", "_P"), ("trace0", "_trace0"), ("revision", "_rev")):
+            state[key] = getattr(self, name)[:c].copy()
+        if self.input_model == "adaptive":
+            state["input_learned"] = self._learn_input
+        if self._detector is not None:
+            for key, name in _DETECTOR_ARRAYS:
+                state[key] = getattr(self, name)[:c].copy()
+            state["changes"] = [[e.rule, e.statistic] for e in self._changes]
+        return state
+
+    def _saveable_detector(self) -> None:
+        if self.change_detection not in ("cusum", "off"):
+            raise StateError(
+                f"SSFBeM with change_detection={self.change_detection!r} cannot save or load "
+                "its state: that detector's per-rule state is River objects, which have no "
+                "portable (non-pickle) form; use change_detection='cusum' or 'off'")
+
+    def load_state(self, state: Any) -> None:
+        """Restore :meth:`state_dict` into this unfitted learner, checked: dimensions that
+        agree with ``input_matrix`` and ``bounds``, granules with ``lower <= upper`` no
+        wider than ``rho``, finite models, symmetric positive definite covariances (or, for
+        a rule holding the known ``B`` under ``input_model="adaptive"``, exactly zero input
+        rows and columns and the known ``B`` in its model), positive initial traces,
+        non-negative revisions, finite non-negative detector statistics and consistent
+        counters (``rules <= n_created <= n_samples``). On a problem the learner is
+        unchanged."""
+        self._saveable_detector()
+        r = StateReader(state, "SSFBeM state")
+        if self._n is not None or self.n_samples:
+            raise StateError("SSFBeM.load_state needs an unfitted learner; this one has "
+                             f"learnt {self.n_samples} samples (use a fresh instance)")
+        n, m = r.int("n", 1, optional=True), r.int("m", 1, optional=True)
+        samples = r.int("n_samples")
+        created = r.int("n_created", 0, samples)
+        c = r.int("rules", 0, created)
+        changes = r.int("n_changes")
+        if self._detector is None and changes:
+            raise r.fail("n_changes", f"is {changes}, but change_detection='off' detects none")
+        if n is None or m is None:
+            if (n, m, samples, changes) != (None, None, 0, 0):
+                raise StateError(f"SSFBeM state: n and m are fixed by the first sample; got "
+                                 f"n={n}, m={m} after {samples} samples")
+            r.finish()
+            return
+        declared = self._declared_states()
+        if declared is not None and n != declared:
+            raise r.fail("n", f"is {n}, but the parameters fix {declared} states")
+        if self.input_matrix is not None and m != self.input_matrix.shape[1]:
+            raise r.fail("m", f"is {m}, but input_matrix has {self.input_matrix.shape[1]} "
+                         "columns")
+        try:
+            require_input_matrix(m, self.input_matrix, self.input_model)
+        except ValidationError as exc:
+            raise r.fail("m", f"is not possible with these parameters: {exc}") from None
+        learned = self.input_model == "learned"
+        if self.input_model == "adaptive":
+            learned = r.value("input_learned")
+            if not isinstance(learned, bool):
+                raise r.fail("input_learned", f"must be true or false, got {learned!r}")
+        held = m if self.input_model == "adaptive" else 0
+        p = 1 + n + (m if learned else 0)
+        lower, upper = r.array("lower", (c, n)), r.array("upper", (c, n))
+        if np.any(lower > upper):
+            raise r.fail("upper", "must be >= lower in every rule and state")
+        if np.any(upper - lower > self.rho):
+            raise r.fail("upper", f"holds a granule wider than rho = {self.rho!r}")
+        theta = r.array("theta", (c, p, n))
+        P = r.covariances("P", (c, p, p), held if learned else 0)
+        if learned and held:  # a rule whose input block P holds exactly holds the known B
+            holding = ~(P[:, p - m :].any(axis=(1, 2)) | P[:, :, p - m :].any(axis=(1, 2)))
+            if np.any(theta[holding, p - m :] != self._known_input_matrix(n, m).T):
+                raise r.fail("theta", "holds an input matrix other than the known B in a rule "
+                             "whose covariance holds B exactly (zero input rows of P)")
+        trace0 = r.array("trace0", (c,))
+        if np.any(trace0 <= 0.0):
+            raise r.fail("trace0", "must be positive")
+        revision = r.array("revision", (c,), "i", low=0)
+        detector = {}
+        if self._detector is not None:
+            detector = {name: r.array(key, (c,), "i" if key == "detector_count" else "f",
+                                      low=0) for key, name in _DETECTOR_ARRAYS}
+            if np.any((detector["_ref_count"] == 0) & (detector["_ref_sumsq"] != 0.0)):
+                raise r.fail("detector_sumsq", "must be 0 for a rule whose detector_count is 0")
+            last = r.value("changes")
+            if not isinstance(last, list) or not all(
+                    isinstance(e, list) and len(e) == 2 and type(e[0]) is int
+                    and 0 <= e[0] < c and isinstance(e[1], float) and e[1] >= 0.0
+                    for e in last):  # (inf: a residual where a rule's reference level is 0)
+                raise r.fail("changes", f"must be a list of [rule, statistic] pairs with "
+                             f"0 <= rule < {c} and a statistic >= 0, got {last!r}")
+            if len(last) > changes:
+                raise r.fail("changes", f"holds {len(last)} detections, more than n_changes = "
+                             f"{changes}")
+        r.finish()
+        self._allocate(n, m)
+        if learned and held:  # B^i joined the regression, as a detection did while learning
+            self._theta, self._P = _with_input_block(self._theta, self._P, self._B)
+            self._p, self._learn_input = p, True
+        while self._lower.shape[0] < c:  # the capacity learning would have reached
+            self._grow()
+        for name, value in (("_lower", lower), ("_upper", upper), ("_theta", theta),
+                            ("_P", P), ("_trace0", trace0), ("_rev", revision),
+                            *detector.items()):
+            getattr(self, name)[:c] = value
+        self._c, self.n_created, self.n_samples = c, created, samples
+        self.n_changes = changes
+        if detector:
+            self._changes = tuple(ChangeEvent(samples - 1, rule, statistic)
+                                  for rule, statistic in last)
+        self._memo = None
+
     @classmethod
     def _unit_test_params(cls) -> Iterator[dict[str, Any]]:
         yield {}
@@ -606,6 +753,11 @@ class SSFBeM(Learner):
         yield {"rho": 0.3, "coordinates": "minmax", "bounds": [[-1.5, 1.5], [-0.5, 0.5]]}
         yield {"rho": 0.3, "rls_update": "active", "input_model": "known",
                "change_detection": "off"}
+
+
+#: The change detector's per-rule arrays: state entry, attribute.
+_DETECTOR_ARRAYS = (("detector_count", "_ref_count"), ("detector_sumsq", "_ref_sumsq"),
+                    ("detector_statistic", "_change_stat"))
 
 
 def _with_input_block(
