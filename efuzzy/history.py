@@ -214,8 +214,15 @@ class History:
                                 if self._pending or not self._chunks else [])
         return parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True)
 
+    @property
+    def closed(self) -> bool:
+        """Whether the file was closed (no row can be added); never for a history without
+        a file."""
+        return self._closed
+
     def close(self) -> None:
-        """Write what is left and close the file (idempotent)."""
+        """Write what is left and close the file (idempotent). A history without a file
+        stays open: rows can still be added."""
         if self._closed:
             return
         if self.target is not None:
@@ -226,7 +233,7 @@ class History:
                 self._write_empty()
             elif self._writer is not True:
                 self._writer.close()
-        self._closed = True
+            self._closed = True
         if self.keep and self._pending:
             self._chunks.append(_frame(self._pending, self.n, self.m, self.reference))
             self._pending = []

@@ -259,9 +259,14 @@ class OnlineController:
         ------
         ValidationError
             ``y`` of the wrong shape or type, or not finite with ``on_invalid="raise"``, or
-            ``control=True`` without a designer. Nothing is changed then.
+            ``control=True`` without a designer, or a log file already closed. Nothing is
+            changed then.
         """
         t0 = time.perf_counter()
+        if self.history is not None and self.history.closed:
+            raise ValidationError(
+                f"the log's file {self.history.target} is closed (close() was called): "
+                "this controller cannot step on; load it from a saved state to go on")
         if control and self.controller is None:
             raise ValidationError(
                 "control=True needs a designer: this OnlineController was built with "
@@ -273,7 +278,7 @@ class OnlineController:
         if not valid:
             if self.on_invalid == "raise":
                 raise ValidationError(
-                    f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
+                    f"measurement at k={k} is not finite: {y}; pass "
                     "on_invalid='skip' to skip missing samples"
                 )
             self.skipped += 1
@@ -335,7 +340,7 @@ class OnlineController:
         if not all_finite(e):
             if self.on_invalid == "raise":
                 raise ValidationError(
-                    f"measurement at k={k} is not finite: {e + self.setpoint}; pass "
+                    f"measurement at k={k} is not finite: {y}; pass "
                     "on_invalid='skip' to skip missing samples")
             self.skipped += 1
         elif self._prev is not None:
@@ -400,8 +405,8 @@ class OnlineController:
         return self.history.frame()
 
     def close(self) -> None:
-        """Finish the log's file (when streaming one); the controller can go on stepping
-        only with an in-memory log."""
+        """Finish the log's file (when streaming one; the controller cannot step after
+        that). With an in-memory log it can go on stepping."""
         if self.history is not None:
             self.history.close()
 

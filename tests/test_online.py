@@ -376,6 +376,25 @@ def test_an_online_log_streamed_to_a_file_is_finished_on_close(tmp_path):
         assert ctl.log is None
     table = pd.read_parquet(path)
     assert table["k"].tolist() == list(range(40))
+    samples = ctl.learner.n_samples
+    with pytest.raises(ValidationError, match="is closed"):
+        ctl.step([0.1, 0.2], control=False)
+    assert ctl.k == 40 and ctl.learner.n_samples == samples  # nothing changed
+
+
+def test_an_in_memory_log_steps_on_after_close():
+    ctl = OnlineController(SSFBeM(rho=0.3), None)
+    _user_loop(ctl, 10, (10, 10))
+    ctl.close()
+    ctl.step([0.1, 0.2], control=False)
+    assert ctl.log["k"].tolist() == list(range(11))
+
+
+def test_a_non_finite_measurement_error_shows_the_measurement_under_a_reference():
+    ctl = OnlineController(SSFBeM(rho=0.3), None, reference=lambda k: np.array([0.5, 0.5]),
+                           tracking="shift", n_states=2)
+    with pytest.raises(ValidationError, match=r"not finite: \[nan +1\.\]"):
+        ctl.step([np.nan, 1.0], control=False)
 
 
 # ------------------------------------------------------------------ the plant boundary

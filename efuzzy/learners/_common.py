@@ -16,11 +16,13 @@ import numpy as np
 
 from .._validation import all_finite, as_matrix, as_vector, check_choice
 from ..errors import StateError, ValidationError
+from ..learner import Learner
 from ..memberships import GlobalRule
 from ..state import StateReader
 from ..types import RuleBase
 
-__all__ = ["INPUT_MODELS", "InputModel", "Samples", "require_input_matrix", "vector",
+__all__ = ["INPUT_MODELS", "InputModel", "Samples", "Linearisation", "require_input_matrix",
+           "vector",
            "one_rule", "no_rule", "state_dimensions", "unfitted"]
 
 INPUT_MODELS = ("known", "learned")
@@ -227,3 +229,29 @@ def unfitted(learner: Any, fitted: bool) -> None:
     if fitted:
         raise StateError(f"{type(learner).__name__}.load_state needs an unfitted learner; this "
                          f"one has learnt {learner.n_samples} samples (use a fresh instance)")
+
+
+class Linearisation(Learner):
+    """A learner whose one rule is an affine model ``(a0, A, B)`` in ``self._model``, valid
+    everywhere (None before the first model), with samples checked by ``self._samples``
+    (a :class:`Samples`): the linearisation learners ``oracle`` and ``sindy``."""
+
+    _model: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    _samples: Samples
+
+    @property
+    def n_rules(self) -> int:
+        return 0 if self._model is None else 1
+
+    def n_active(self, x: Any) -> int:
+        """1 once a model exists (its one rule is active everywhere), else 0."""
+        self._samples.check_state(x)
+        return self.n_rules
+
+    def predict_one(self, x: Any, u: Any) -> np.ndarray | None:
+        """``a0 + A x + B u`` of the current linearisation; None before the first model."""
+        x, u = self._samples.check(x, u)
+        if self._model is None:
+            return None
+        a0, A, B = self._model
+        return a0 + A @ x + B @ u

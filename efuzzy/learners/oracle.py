@@ -25,11 +25,10 @@ import numpy as np
 
 from .._validation import check_range
 from ..errors import ValidationError
-from ..learner import Learner
 from ..plant import Plant
 from ..state import StateReader
 from ..types import RuleBase
-from ._common import Samples, no_rule, one_rule, unfitted
+from ._common import Linearisation, Samples, no_rule, one_rule, unfitted
 
 __all__ = ["PlantOracle"]
 
@@ -37,7 +36,7 @@ __all__ = ["PlantOracle"]
 STEP = float(np.finfo(float).eps ** (1.0 / 3.0))
 
 
-class PlantOracle(Learner):
+class PlantOracle(Linearisation):
     """ORACLE: the exact linearisation of the given plant at the current state.
 
     Not a learner: it sees the plant (module docstring), so it belongs only in reference
@@ -99,24 +98,6 @@ class PlantOracle(Learner):
             down[j] -= h
             J[:, j] = (self._f(k, up[:n], up[n:]) - self._f(k, down[:n], down[n:])) / (2 * h)
         return J[:, :n], J[:, n:]
-
-    @property
-    def n_rules(self) -> int:
-        return 0 if self._model is None else 1
-
-    def n_active(self, x: Any) -> int:
-        """1 once a model exists (its one rule is active everywhere), else 0."""
-        self._samples.check_state(x)
-        return self.n_rules
-
-    def predict_one(self, x: Any, u: Any) -> np.ndarray | None:
-        """``a0 + A x + B u`` of the linearisation at the current state; None before the
-        first sample."""
-        x, u = self._samples.check(x, u)
-        if self._model is None:
-            return None
-        a0, A, B = self._model
-        return a0 + A @ x + B @ u
 
     def learn_one(self, x: Any, u: Any, x_next: Any) -> None:
         """Linearise the plant at ``x(k+1)`` (the transition is otherwise unused).

@@ -37,10 +37,17 @@ import numpy as np
 from .._validation import check_int, check_range
 from ..base import Availability
 from ..errors import ConfigError, ValidationError
-from ..learner import Learner
 from ..state import StateReader
 from ..types import RuleBase
-from ._common import InputModel, Samples, no_rule, one_rule, state_dimensions, unfitted
+from ._common import (
+    InputModel,
+    Linearisation,
+    Samples,
+    no_rule,
+    one_rule,
+    state_dimensions,
+    unfitted,
+)
 
 __all__ = ["SINDy"]
 
@@ -75,7 +82,7 @@ def _monomial_jacobian(v: np.ndarray, powers: np.ndarray) -> np.ndarray:
     return out
 
 
-class SINDy(Learner):
+class SINDy(Linearisation):
     """Discrete-time SINDy (pysindy) on a sliding window, linearised at the current state.
 
     Parameters
@@ -186,24 +193,6 @@ class SINDy(Learner):
         return coef @ _monomials(v, powers) - A @ x, A, B
 
     # ------------------------------------------------------------------- API
-    @property
-    def n_rules(self) -> int:
-        return 0 if self._model is None else 1
-
-    def n_active(self, x: Any) -> int:
-        """1 once a model exists (its one rule is active everywhere), else 0."""
-        self._samples.check_state(x)
-        return self.n_rules
-
-    def predict_one(self, x: Any, u: Any) -> np.ndarray | None:
-        """``a0 + A x + B u`` of the linearisation at the current state; None before the
-        first fit."""
-        x, u = self._samples.check(x, u)
-        if self._model is None:
-            return None
-        a0, A, B = self._model
-        return a0 + A @ x + B @ u
-
     def learn_one(self, x: Any, u: Any, x_next: Any) -> None:
         """Store the transition, refit when due, and linearise at ``x(k+1)``.
 

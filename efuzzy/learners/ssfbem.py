@@ -27,14 +27,14 @@ from typing import Any
 import numpy as np
 
 from .. import granules
-from .._validation import all_finite, as_matrix, as_vector, check_choice, check_range
+from .._validation import as_matrix, check_choice, check_range
 from ..change import CHANGE_DETECTORS, ChangeEvent, make_detector
 from ..errors import StateError, ValidationError
 from ..learner import Learner
 from ..memberships import BoxGranules
 from ..state import StateReader
 from ..types import RuleBase
-from ._common import require_input_matrix
+from ._common import require_input_matrix, vector
 
 __all__ = ["SSFBeM"]
 
@@ -267,23 +267,10 @@ class SSFBeM(Learner):
             setattr(self, name, new)
 
     # ------------------------------------------------------------ validation
-    @staticmethod
-    def _vector(name: str, value: Any, size: int | None) -> np.ndarray:
-        # fast path for the common case (a finite x.x means every entry is finite; an
-        # overflowing one falls through); as_vector gives the full checks and messages
-        if (
-            type(value) is np.ndarray
-            and value.dtype == np.float64
-            and value.shape == (size,)
-            and all_finite(value)
-        ):
-            return value
-        return as_vector(name, value, size)
-
     def _check(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
         """Validate a state and an input; raises before any state is touched."""
         n = self._n
-        x = self._vector("x", x, n)
+        x = vector("x", x, n)
         if n is None:
             n_expected = self._declared_states()
             if n_expected is not None and x.shape[0] != n_expected:
@@ -293,10 +280,10 @@ class SSFBeM(Learner):
                     f"{x.shape[0]}"
                 )
             m = None if self.input_matrix is None else self.input_matrix.shape[1]
-            u = self._vector("u", u, m)
+            u = vector("u", u, m)
             require_input_matrix(u.shape[0], self.input_matrix, self.input_model)
             return x, u
-        return x, self._vector("u", u, self._m)
+        return x, vector("u", u, self._m)
 
     def _declared_states(self) -> int | None:
         """State dimension fixed by the parameters before any sample, if any."""
@@ -379,7 +366,7 @@ class SSFBeM(Learner):
         Without a snapshot and, right after :meth:`predict_one` at the same ``x``, without a
         second evaluation of the granules (the closed loop records it at every step).
         """
-        x = self._vector("x", x, self._n)
+        x = vector("x", x, self._n)
         if self._c == 0:
             return 0
         mu = self._evaluate(self._granulate(x))[2]
@@ -400,7 +387,7 @@ class SSFBeM(Learner):
         :class:`~efuzzy.errors.ValidationError` and leaves the learner unchanged.
         """
         x, u = self._check(x, u)
-        x_next = self._vector("x_next", x_next, x.shape[0])
+        x_next = vector("x_next", x_next, x.shape[0])
         before = None
         if self._n is None:
             before = dict(self.__dict__)
