@@ -404,19 +404,19 @@ class StateReader:
     Parameters
     ----------
     state : the entries by name (arrays and JSON values).
-    owner : what the state belongs to, for the messages (e.g. ``"SSFBeM state"``).
+    subject : what the state belongs to, for the messages (e.g. ``"SSFBeM state"``).
     """
 
-    def __init__(self, state: Mapping[str, Any], owner: str) -> None:
+    def __init__(self, state: Mapping[str, Any], subject: str) -> None:
         if not isinstance(state, Mapping):
-            raise StateError(f"{owner} must be a mapping of entries, got "
+            raise StateError(f"{subject} must be a mapping of entries, got "
                              f"{type(state).__name__}")
-        self.state, self.owner = state, owner
+        self.state, self.subject = state, subject
         self._read: set[str] = set()
 
     def _get(self, key: str) -> Any:
         if key not in self.state:
-            raise StateError(f"{self.owner}: entry {key!r} is missing")
+            raise StateError(f"{self.subject}: entry {key!r} is missing")
         self._read.add(key)
         return self.state[key]
 
@@ -425,7 +425,7 @@ class StateReader:
 
     def fail(self, key: str, problem: str) -> StateError:
         """The error for entry ``key`` (to raise)."""
-        return StateError(f"{self.owner}: entry {key!r} {problem}")
+        return StateError(f"{self.subject}: entry {key!r} {problem}")
 
     def int(self, key: str, low: int = 0, high: int | None = None, *,
             optional: bool = False) -> int | None:
@@ -516,6 +516,6 @@ class StateReader:
         """Refuse entries that were not read."""
         extra = sorted(set(self.state) - self._read)
         if extra:
-            raise StateError(f"{self.owner}: unexpected entries {extra} (a state of another "
+            raise StateError(f"{self.subject}: unexpected entries {extra} (a state of another "
                              "learner or version?)")
 

@@ -206,11 +206,11 @@ def state_dimensions(reader: StateReader, samples: Samples, inputs: InputModel |
     n, m = reader.int("n", 1, optional=True), reader.int("m", 1, optional=True)
     if n is None or m is None:
         if (n, m, learnt) != (None, None, 0):
-            raise StateError(f"{reader.owner}: n and m are fixed by the first sample; got "
+            raise StateError(f"{reader.subject}: n and m are fixed by the first sample; got "
                              f"n={n}, m={m} after {learnt} samples")
         return None
     if learnt == 0:
-        raise StateError(f"{reader.owner}: n={n} and m={m} are given, but only a first sample "
+        raise StateError(f"{reader.subject}: n={n} and m={m} are given, but only a first sample "
                          "fixes them and n_samples is 0")
     for key, value, fixed in (("n", n, samples.states), ("m", m, samples.inputs)):
         if fixed is not None and value != fixed:
