@@ -54,7 +54,7 @@ MAX_ZETA = MAX_ENTRY
 
 
 class LMIDesigner(Designer):
-    """Base of the LMI designers (see the module docstring for the pipeline).
+    r"""Base of the LMI designers (see the module docstring for the pipeline).
 
     A subclass implements ``_build_template(n, m, c)`` (its LMIs for ``c`` rules, ``n``
     design states and ``m`` inputs, an :class:`~efuzzy.lmi.TemplateProblem`) and
@@ -67,14 +67,14 @@ class LMIDesigner(Designer):
         Input bound of eq. (LMIxxxx), in ``(0, MAX_ZETA]`` (:data:`MAX_ZETA` is ``1e6``).
         None leaves the input LMIs out (the design then records ``input_bound=False``).
     input_mode : {"linear", "total"}, default "linear"
-        ``"linear"`` (the paper): bound ``||K^i x(k)|| <= zeta``; ``"total"``: bound the
-        whole local input ``||K^i x(k) + u0^i|| <= zeta`` by designing with
-        ``zeta - ||u0^i||``.
+        ``"linear"`` (the paper): bound $\|K^i x(k)\| \le \zeta$; ``"total"``: bound the
+        whole local input $\|K^i x(k) + u_0^i\| \le \zeta$ by designing with
+        $\zeta - \|u_0^i\|$.
     affine : {"offset", "augmented", "none"}, default "offset"
-        How the affine term ``a0^i`` is handled (:mod:`efuzzy.designers.models`).
+        How the affine term $a_0^i$ is handled (:mod:`efuzzy.designers.models`).
     margin : float, default 1e-6
-        Strictness, in ``[0, 1]``: every LMI block must satisfy ``F(y) >= margin I`` by its
-        eigenvalues (solvers are asked for ``10 margin``).
+        Strictness, in $[0, 1]$: every LMI block must satisfy $F(y) \succeq \text{margin}\, I$
+        by its eigenvalues (solvers are asked for $10\,\text{margin}$).
     reuse : bool, default False
         Before solving, check whether the last certified point for the same rules still
         certifies the new problem (updated models, current state); if so, keep it and skip
@@ -84,11 +84,12 @@ class LMIDesigner(Designer):
     -----
     Actuator limits are not a parameter: the controller asks for
     :meth:`with_input_limits` when the plant or the loop declares them. The variant bounds
-    the linear part of each rule's input by ``zeta^i = min_j min(high_j - u0^i_j,
-    u0^i_j - low_j)`` in eq. (LMIxxxx), so that ``||K^i x(k)||_2 <= zeta^i`` keeps every
-    entry of the total local input ``K^i x(k) + u0^i`` inside its ``[low_j, high_j]``
-    (``affine="augmented"``: ``||K~^i x~(k)||_2 <= min_j min(high_j, -low_j)``), together with
-    ``zeta`` and ``input_mode`` when ``zeta`` is given (the tighter bound applies).
+    the linear part of each rule's input by
+    $\zeta^i = \min_j \min(\text{high}_j - u^i_{0,j},\ u^i_{0,j} - \text{low}_j)$ in
+    eq. (LMIxxxx), so that $\|K^i x(k)\|_2 \le \zeta^i$ keeps every entry of the total local input
+    $K^i x(k) + u_0^i$ inside its $[\text{low}_j, \text{high}_j]$ (``affine="augmented"``:
+    $\|\tilde K^i \tilde x(k)\|_2 \le \min_j \min(\text{high}_j, -\text{low}_j)$), together
+    with ``zeta`` and ``input_mode`` when ``zeta`` is given (the tighter bound applies).
 
     Raises
     ------
