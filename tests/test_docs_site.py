@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from efuzzy.designers.feng_relaxed import FengRelaxed
 from efuzzy.designers.fuzzy_lyapunov import FuzzyLyapunov
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,6 +84,19 @@ def test_parameter_table_has_each_parameters_own_type_and_default(site):
         assert description and "As for every LMI designer" not in description, name
     descriptions = [description for _, description, _ in rows.values()]
     assert len(set(descriptions)) == len(descriptions)
+
+
+def test_a_designer_that_adds_no_parameter_shows_the_bases_table(site):
+    """FengRelaxed documents none of its parameters: its table is LMIDesigner's, with its
+    own signature's types and defaults."""
+    page = (site / "api" / "designers" / "index.html").read_text()
+    rows = _parameter_rows(page, "efuzzy.designers.feng_relaxed.FengRelaxed")
+    base = _parameter_rows(page, "efuzzy.designers.LMIDesigner")
+    signature = inspect.signature(FengRelaxed).parameters
+    assert list(rows) == list(signature) == list(base)
+    for name, parameter in signature.items():
+        assert rows[name][1] == base[name][1], name
+        assert ast.literal_eval(rows[name][2]) == parameter.default, name
 
 
 def test_equations_are_math_typeset_by_the_shipped_katex(site):

@@ -149,17 +149,65 @@ def signature_parameters(obj: griffe.Object) -> None:
                 entry.description = written
 
 
+def inherited_parameters(cls: griffe.Class) -> None:
+    """Complete a class's Parameters table with the entries its bases document for the
+    parameters it does not describe itself, in the signature's order (a subclass documents
+    only what it adds; the shared parameters are described once, on the base)."""
+    try:
+        params = [p.name for p in cls.parameters if p.name not in ("self", "cls")]
+    except AttributeError:
+        return
+    sections = [sec for sec in cls.docstring.parsed if sec.kind in PARAMETER_KINDS]
+    own = {entry.name: entry for sec in sections for entry in sec.value}
+    missing = [name for name in params if name not in own]
+    if not missing:
+        return
+    inherited: dict[str, griffe.DocstringParameter] = {}
+    for base in cls.mro():
+        if base.docstring is None:
+            continue
+        for sec in base.docstring.parsed:
+            if sec.kind in PARAMETER_KINDS:
+                for entry in sec.value:
+                    inherited.setdefault(entry.name, entry)
+    found = [name for name in missing if name in inherited]
+    if not found:
+        return
+    elsewhere = {entry.name for sec in sections[1:] for entry in sec.value}
+    entries = []
+    for name in params:
+        if name in elsewhere:
+            continue
+        if name in own:
+            entries.append(own[name])
+        elif name in inherited:
+            base = inherited[name]
+            signature = cls.parameters[name]
+            entries.append(griffe.DocstringParameter(
+                name, annotation=signature.annotation or base.annotation,
+                description=base.description, value=signature.default))
+    if sections:
+        sections[0].value = entries
+    else:
+        cls.docstring.parsed.append(griffe.DocstringSectionParameters(entries))
+
+
 class RstMarkup(griffe.Extension):
-    """Rewrite every docstring of a loaded package with :func:`markdown`, then give its
-    Parameters tables the signature's types and defaults (:func:`signature_parameters`)."""
+    """Rewrite every docstring of a loaded package with :func:`markdown`, give its
+    Parameters tables the signature's types and defaults (:func:`signature_parameters`),
+    then complete each class's table with what its bases document
+    (:func:`inherited_parameters`)."""
 
     def on_package(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
         objects = [obj for obj in _walk(pkg) if obj.docstring is not None]
         for obj in objects:
             obj.docstring.value = markdown(obj.docstring.value, obj)
-        for obj in objects:
-            if obj.docstring.parser is not None:
-                signature_parameters(obj)
+        parsed = [obj for obj in objects if obj.docstring.parser is not None]
+        for obj in parsed:
+            signature_parameters(obj)
+        for obj in parsed:
+            if obj.is_class:
+                inherited_parameters(obj)
 
 
 def _walk(obj: griffe.Object) -> Iterator[griffe.Object]:

@@ -42,26 +42,8 @@ __all__ = ["FengRelaxed"]
 class FengRelaxed(LMIDesigner):
     r"""Eq. (LMI2) with slack matrices $Z^j$ and gains $K^j = Q^j (Z^j)^{-1}$.
 
-    The parameters shared by every LMI designer are described in full on
-    :class:`LMIDesigner`.
-
-    Parameters
-    ----------
-    zeta : float or None
-        Input bound of eq. (LMIxxxx), $\|K^i x(k)\| \le \zeta$ at the design state, in
-        $(0, 10^6]$; None leaves the input LMIs out.
-    input_mode : {"linear", "total"}
-        Bound the linear part $K^i x(k)$ of each rule's input (the paper) or the whole local
-        input $K^i x(k) + u_0^i$.
-    affine : {"offset", "augmented", "none"}
-        Treatment of the affine term $a_0^i$: cancelled through the offset $u_0^i$, the
-        paper's augmented state, or left out.
-    margin : float
-        Strictness: every LMI block must satisfy $F(y) \ge \mathrm{margin}\, I$ by its
-        eigenvalues.
-    reuse : bool
-        Keep the last certified point for the same rules when it still certifies the new
-        problem, and skip the solve.
+    The parameters shared by every LMI designer (``zeta``, ``input_mode``, ``affine``,
+    ``margin``, ``reuse``) are those of :class:`LMIDesigner`, described there.
     """
 
     def _build_template(self, n: int, m: int, c: int) -> TemplateProblem:

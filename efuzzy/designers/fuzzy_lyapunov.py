@@ -51,26 +51,11 @@ PAIRS = ("all", "diagonal")
 class FuzzyLyapunov(LMIDesigner):
     r"""The paper's Theorem, eqs. (LMI1) and (LMIxxxx), with $K^i = Q^i (X^i)^{-1}$.
 
-    The parameters shared by every LMI designer are described in full on
-    :class:`LMIDesigner`.
+    The parameters shared by every LMI designer (``zeta``, ``input_mode``, ``affine``,
+    ``margin``, ``reuse``) are those of :class:`LMIDesigner`, described there.
 
     Parameters
     ----------
-    zeta : float or None
-        Input bound of eq. (LMIxxxx), $\|K^i x(k)\| \le \zeta$ at the design state, in
-        $(0, 10^6]$; None leaves the input LMIs out.
-    input_mode : {"linear", "total"}
-        Bound the linear part $K^i x(k)$ of each rule's input (the paper) or the whole local
-        input $K^i x(k) + u_0^i$.
-    affine : {"offset", "augmented", "none"}
-        Treatment of the affine term $a_0^i$: cancelled through the offset $u_0^i$, the
-        paper's augmented state, or left out.
-    margin : float
-        Strictness: every LMI block must satisfy $F(y) \ge \mathrm{margin}\, I$ by its
-        eigenvalues.
-    reuse : bool
-        Keep the last certified point for the same rules when it still certifies the new
-        problem, and skip the solve.
     pairs : {"all", "diagonal"}
         Index pairs $(i, j)$ of (LMI1) and of the second (LMIxxxx) block: every
         combination (the paper) or $i = j$ only.
